@@ -1,0 +1,1 @@
+"""knotlog analysis: index, features, cross-validated SVMs and review."""

@@ -1,0 +1,31 @@
+# knotlog tasks. `just setup` once, then `just demo` / `just test`.
+set shell := ["bash", "-euo", "pipefail", "-c"]
+
+venv := ".venv"
+py := venv + "/bin/python"
+
+# Create the virtual environment and install knotlog with its dev tools.
+setup:
+    bash .ci/setup
+
+# Record the default dataset (~300 steps) and summarise it.
+demo:
+    {{py}} -m recorder.cli simulate --steps 300 --seed 0 --format table
+
+# Fast test suite (< 15 minutes).
+test *ARGS:
+    {{py}} -m pytest -q {{ARGS}}
+
+# Every test, including the slow ones.
+test-all *ARGS:
+    {{py}} -m pytest -q -m "" {{ARGS}}
+
+# ruff and mypy --strict on the packages.
+lint:
+    {{venv}}/bin/ruff check recorder analysis schemas tests bench
+    {{venv}}/bin/ruff format --check recorder analysis schemas tests bench
+    {{venv}}/bin/mypy recorder analysis schemas
+
+# Benchmarks: print side-by-side tables.
+bench:
+    {{py}} -m bench.simulation

@@ -1,0 +1,68 @@
+"""What an episode produces, one dataclass per record: the settings it ran with, each
+step's outcome, and everything a log needs to replay the step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from recorder.executor import GripperSample, RopeSample
+
+LABEL_FAILURE = "failure"
+
+
+@dataclass(frozen=True)
+class EpisodeSettings:
+    noise: float = 0.6  # scales every per-step variation; 0 = nominal plans only
+    depth_noise_m: float = 0.0  # depth noise std at 1 m (grows with depth squared)
+    max_failures: int = 4
+    max_steps: int = 14
+
+
+@dataclass(frozen=True)
+class StepResult:
+    episode: int  # the episode's seed
+    step: int
+    attempted: str
+    label: str  # the attempted primitive when its post-condition held, else "failure"
+    reason: str  # "ok", or why the step failed ("missed_grasp", "slipped", ...)
+    crossings_before: str
+    crossings_after: str
+    overhand: bool
+    start_time_ns: int
+    end_time_ns: int
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "episode": self.episode,
+            "step": self.step,
+            "attempted": self.attempted,
+            "label": self.label,
+            "reason": self.reason,
+            "crossings_before": self.crossings_before,
+            "crossings_after": self.crossings_after,
+            "overhand": self.overhand,
+        }
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One step: the scene before it, the trajectories during it, and its result."""
+
+    result: StepResult
+    scene_points_in_world: NDArray[np.float32]
+    gripper_samples: tuple[GripperSample, ...]
+    rope_samples: tuple[RopeSample, ...]
+    rgb: NDArray[np.uint8] | None = None
+    depth_m: NDArray[np.float32] | None = None
+
+
+@dataclass
+class EpisodeSummary:
+    seed: int
+    n_steps: int = 0
+    overhand: bool = False
+    end_reason: str = ""  # "knot_tied", "too_many_failures", "step_limit", "tangled", ...
+    labels: list[str] = field(default_factory=list)

@@ -1,0 +1,1 @@
+"""knotlog message definitions: the single source of truth for what a log contains."""
