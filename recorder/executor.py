@@ -54,29 +54,31 @@ def execute(world: World, plan: StepPlan) -> StepTrace:
     assert world.rope is not None
     rope = world.rope
     trace = StepTrace()
-    start_ns = world.time_ns
     dt_ns = world.physics.time_step_ns
     n_ticks = int(np.ceil(plan.duration_s * 1e9 / dt_ns))
-    trajectories = {t.gripper: t for t in plan.trajectories}
+    tick_times_s = np.arange(n_ticks + 1) * (dt_ns * 1e-9)
+    sampled = {t.gripper: t.sample(tick_times_s) for t in plan.trajectories}
     for tick in range(n_ticks + 1):
-        t_s = (world.time_ns - start_ns) * 1e-9
-        for name, traj in trajectories.items():
+        for name, (positions, quats, closed) in sampled.items():
             gripper = world.grippers[name]
-            gripper.drive_to(traj.pose_at(t_s))
-            want_closed = traj.closed_at(t_s)
-            if want_closed and not gripper.closed:
+            gripper.drive_to_xyzw(positions[tick], quats[tick])
+            if closed[tick] and not gripper.closed:
                 trace.grasps.append((name, gripper.close(rope.body_ids, rope.params.radius_m)))
-            elif not want_closed and gripper.closed:
+            elif not closed[tick] and gripper.closed:
                 gripper.open()
-            slipped = gripper.check_slip()
+            slipped = gripper.check_slip() if tick % 2 == 0 else ()
             if slipped:
                 trace.slips.append((name, slipped))
         if tick % GRIPPER_SAMPLE_TICKS == 0:
             for name, gripper in world.grippers.items():
                 trace.gripper_samples.append(
                     GripperSample(
-                        world.time_ns, name, gripper.pose(), gripper.aperture_m(),
-                        gripper.closed, gripper.held_links,
+                        world.time_ns,
+                        name,
+                        gripper.pose(),
+                        gripper.aperture_m(),
+                        gripper.closed,
+                        gripper.held_links,
                     )
                 )
         if tick % ROPE_SAMPLE_TICKS == 0:

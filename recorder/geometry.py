@@ -39,7 +39,7 @@ class Pose:
         return out
 
     def inverse(self) -> Pose:
-        return Pose.from_matrix(np.linalg.inv(self.matrix()))
+        return Pose.from_matrix(np.asarray(np.linalg.inv(self.matrix()), dtype=np.float64))
 
     def transform_points(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         """Points given in this pose's frame, expressed in its parent frame."""

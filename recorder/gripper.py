@@ -89,12 +89,23 @@ class Gripper:
         )
         for finger in (1, 2):
             pb.changeDynamics(
-                self.body_id, finger, lateralFriction=0.5, jointLowerLimit=0.0,
-                jointUpperLimit=self.params.max_aperture_m / 2, physicsClientId=cid,
+                self.body_id,
+                finger,
+                lateralFriction=0.5,
+                jointLowerLimit=0.0,
+                jointUpperLimit=self.params.max_aperture_m / 2,
+                physicsClientId=cid,
             )
         self.drive_id = pb.createConstraint(
-            self.body_id, -1, -1, -1, pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
-            self.home.position, childFrameOrientation=self.home.orientation,
+            self.body_id,
+            -1,
+            -1,
+            -1,
+            pb.JOINT_FIXED,
+            [0, 0, 0],
+            [0, 0, 0],
+            self.home.position,
+            childFrameOrientation=self.home.orientation,
             physicsClientId=cid,
         )
         pb.changeConstraint(self.drive_id, maxForce=self.params.drive_force_n, physicsClientId=cid)
@@ -115,9 +126,19 @@ class Gripper:
             physicsClientId=self.client_id,
         )
 
+    def drive_to_xyzw(self, position: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+        """`drive_to` without building a Pose: the executor calls it every tick."""
+        pb.changeConstraint(
+            self.drive_id,
+            jointChildPivot=position.tolist(),
+            jointChildFrameOrientation=quat.tolist(),
+            maxForce=self.params.drive_force_n,
+            physicsClientId=self.client_id,
+        )
+
     def pose(self) -> Pose:
         pos, orn = pb.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client_id)
-        return Pose(tuple(pos), tuple(orn))  # type: ignore[arg-type]
+        return Pose((pos[0], pos[1], pos[2]), (orn[0], orn[1], orn[2], orn[3]))
 
     def aperture_m(self) -> float:
         states = pb.getJointStates(self.body_id, [1, 2], physicsClientId=self.client_id)
@@ -145,8 +166,15 @@ class Gripper:
             if not between:
                 continue
             constraint = pb.createConstraint(
-                self.body_id, -1, body, -1, pb.JOINT_POINT2POINT, [0, 0, 0],
-                local.tolist(), [0, 0, 0], physicsClientId=cid,
+                self.body_id,
+                -1,
+                body,
+                -1,
+                pb.JOINT_POINT2POINT,
+                [0, 0, 0],
+                local.tolist(),
+                [0, 0, 0],
+                physicsClientId=cid,
             )
             pb.changeConstraint(constraint, maxForce=self.params.grasp_force_n, physicsClientId=cid)
             for finger in (1, 2):
@@ -165,13 +193,14 @@ class Gripper:
         """Release links pulled out of the jaws; returns the links that slipped."""
         if not self.holds:
             return ()
-        tool = self.pose()
         cid = self.client_id
+        pos, orn = pb.getBasePositionAndOrientation(self.body_id, physicsClientId=cid)
+        rot = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         slipped = []
         for hold in list(self.holds):
-            anchor = tool.transform_points(hold.pivot_in_tool[None, :])[0]
-            centre = np.asarray(pb.getBasePositionAndOrientation(hold.body_id, physicsClientId=cid)[0])
-            if np.linalg.norm(centre - anchor) > self.params.slip_distance_m:
+            anchor = rot @ hold.pivot_in_tool + np.asarray(pos)
+            centre = pb.getBasePositionAndOrientation(hold.body_id, physicsClientId=cid)[0]
+            if np.linalg.norm(np.asarray(centre) - anchor) > self.params.slip_distance_m:
                 self._release(hold)
                 slipped.append(hold.link_index)
         return tuple(slipped)
@@ -180,14 +209,21 @@ class Gripper:
         cid = self.client_id
         pb.removeConstraint(hold.constraint_id, physicsClientId=cid)
         for finger in (1, 2):
-            pb.setCollisionFilterPair(self.body_id, hold.body_id, finger, -1, 1, physicsClientId=cid)
+            pb.setCollisionFilterPair(
+                self.body_id, hold.body_id, finger, -1, 1, physicsClientId=cid
+            )
         self.holds.remove(hold)
 
     def _set_fingers(self, half_opening_m: float) -> None:
         for finger in (1, 2):
             pb.setJointMotorControl2(
-                self.body_id, finger, pb.POSITION_CONTROL, targetPosition=half_opening_m,
-                force=self.params.finger_force_n, maxVelocity=0.2, physicsClientId=self.client_id,
+                self.body_id,
+                finger,
+                pb.POSITION_CONTROL,
+                targetPosition=half_opening_m,
+                force=self.params.finger_force_n,
+                maxVelocity=0.2,
+                physicsClientId=self.client_id,
             )
 
     def remove(self) -> None:

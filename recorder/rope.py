@@ -8,6 +8,7 @@ curve stays in that curve.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,7 +107,14 @@ class Rope:
     def _link(self, a: int, b: int, pivot: float, max_force: float) -> None:
         cid = self.client_id
         constraint = pb.createConstraint(
-            a, -1, b, -1, pb.JOINT_POINT2POINT, [0, 0, 0], [pivot, 0, 0], [-pivot, 0, 0],
+            a,
+            -1,
+            b,
+            -1,
+            pb.JOINT_POINT2POINT,
+            [0, 0, 0],
+            [pivot, 0, 0],
+            [-pivot, 0, 0],
             physicsClientId=cid,
         )
         pb.changeConstraint(constraint, maxForce=max_force, physicsClientId=cid)
@@ -122,15 +130,20 @@ class Rope:
     def link_speeds(self) -> NDArray[np.float64]:
         cid = self.client_id
         vel = [pb.getBaseVelocity(b, physicsClientId=cid)[0] for b in self.body_ids]
-        return np.linalg.norm(np.array(vel), axis=1)
+        return np.asarray(np.linalg.norm(np.array(vel), axis=1), dtype=np.float64)
 
     def stretch(self) -> float:
-        """Relative length change of the chain of joints (0 = exactly its rest length)."""
-        pos = self.link_positions()
-        # Polyline through the joints: midpoints of neighbouring centres plus the two tips.
-        spans = np.linalg.norm(np.diff(pos, axis=0), axis=1)
-        rest = self.params.link_length_m
-        return float(np.max(spans) / rest - 1.0)
+        """Relative length change of the chain: the gaps opened at the joints over the
+        rest length (0 = every joint closed)."""
+        cid = self.client_id
+        half = self.params.link_length_m / 2
+        tips = []
+        for body in self.body_ids:
+            pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=cid)
+            axis = np.asarray(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 0]
+            tips.append((np.asarray(pos) - half * axis, np.asarray(pos) + half * axis))
+        gaps = [np.linalg.norm(a[1] - b[0]) for a, b in itertools.pairwise(tips)]
+        return float(np.sum(gaps) / self.params.length_m)
 
     def remove(self) -> None:
         cid = self.client_id

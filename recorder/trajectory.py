@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
 from recorder.geometry import Pose
@@ -30,20 +32,33 @@ class GripperTrajectory:
         return self.waypoints[-1].time_s
 
     def pose_at(self, time_s: float) -> Pose:
+        positions, quats, _ = self.sample(np.array([time_s]))
+        p, q = positions[0], quats[0]
+        return Pose(
+            (float(p[0]), float(p[1]), float(p[2])),
+            (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+        )
+
+    def sample(
+        self, times_s: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Positions (T, 3), xyzw quaternions (T, 4) and jaw states (T,) at these times,
+        all at once: the executor samples a whole step before running it."""
         wps = self.waypoints
-        if time_s <= wps[0].time_s:
-            return wps[0].pose
-        for a, b in zip(wps, wps[1:], strict=False):
-            if time_s <= b.time_s:
-                span = max(b.time_s - a.time_s, 1e-9)
-                u = (time_s - a.time_s) / span
-                u = u * u * (3.0 - 2.0 * u)
-                pa, pb_ = np.asarray(a.pose.position), np.asarray(b.pose.position)
-                slerp = Slerp([0.0, 1.0], Rotation.from_quat([a.pose.orientation, b.pose.orientation]))
-                q = slerp([u]).as_quat()[0]
-                p = (1.0 - u) * pa + u * pb_
-                return Pose((float(p[0]), float(p[1]), float(p[2])), (float(q[0]), float(q[1]), float(q[2]), float(q[3])))
-        return wps[-1].pose
+        knots = np.array([w.time_s for w in wps])
+        t = np.clip(np.asarray(times_s, dtype=np.float64), knots[0], knots[-1])
+        seg = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(wps) - 2)
+        span = np.maximum(knots[seg + 1] - knots[seg], 1e-9)
+        u = np.clip((t - knots[seg]) / span, 0.0, 1.0)
+        u = u * u * (3.0 - 2.0 * u)  # ease in and out of every waypoint
+        pos = np.array([w.pose.position for w in wps])
+        positions = (1.0 - u)[:, None] * pos[seg] + u[:, None] * pos[seg + 1]
+        # Slerp over the eased parameter: knot k of the spline sits at "time" k.
+        rotations = Rotation.from_quat([w.pose.orientation for w in wps])
+        quats = Slerp(np.arange(len(wps), dtype=np.float64), rotations)(seg + u).as_quat()
+        closed_at_knot = np.array([w.closed for w in wps])
+        closed = closed_at_knot[np.searchsorted(knots, t, side="right") - 1]
+        return positions, np.asarray(quats, dtype=np.float64), closed
 
     def closed_at(self, time_s: float) -> bool:
         closed = self.waypoints[0].closed

@@ -208,7 +208,7 @@ def test_remove_kinks_rejects_a_walk_and_sequence_of_different_lengths() -> None
         ((0, 1, 2, 0, 1, 2), "uououo", True),
         ((0, 1, 2, 0, 1, 2), "ououou", True),
         ((3, 3, 0, 1, 2, 0, 1, 2), "ouuououo", True),
-        ((0, 1, 1, 2, 0, 2, 3, 0), "uouououo", False),  # not a clean a b c a b c after kinks
+        ((0, 1, 3, 3, 2, 0, 1, 2), "uoouuouo", True),  # a kink between trefoil crossings
         ((0, 1, 2, 0, 1, 2), "uuuooo", False),
         ((0, 0, 1, 1, 2, 2), "uououo", False),
         ((0, 1, 2, 2, 1, 0), "uououo", False),

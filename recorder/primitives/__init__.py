@@ -1,0 +1,24 @@
+"""The six primitives of two-handed overhand knot tying, in the order they tie it."""
+
+from __future__ import annotations
+
+from recorder.primitives.base import Outcome, Primitive, Scene, Variation
+from recorder.primitives.make_loop import MakeLoop
+from recorder.primitives.open_loop import OpenLoop
+from recorder.primitives.pass_through import PassThrough
+from recorder.primitives.straighten import Straighten
+from recorder.primitives.tighten import Tighten
+from recorder.primitives.tuck_under import TuckUnder
+
+SEQUENCE: tuple[Primitive, ...] = (
+    Straighten(),
+    MakeLoop(),
+    OpenLoop(),
+    TuckUnder(),
+    PassThrough(),
+    Tighten(),
+)
+REGISTRY: dict[str, Primitive] = {p.name: p for p in SEQUENCE}
+NAMES: tuple[str, ...] = tuple(REGISTRY)
+
+__all__ = ["NAMES", "REGISTRY", "SEQUENCE", "Outcome", "Primitive", "Scene", "Variation"]

@@ -1,5 +1,5 @@
-"""Pin the rope's middle with the left gripper; carry the working end round it and lay
-it over the standing part: one crossing, the working strand over (0 -> 1)."""
+"""Pin the standing part with the left gripper; hang the working end up and lay it down
+round a circle and across the standing part: one crossing, the working strand over (0 -> 1)."""
 
 from __future__ import annotations
 
@@ -15,13 +15,13 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.frames import rope_axes, xyz
+from recorder.primitives.frames import unit, xyz
 from recorder.topology import Topology
 from recorder.trajectory import GripperTrajectory
 
-PIN_FRACTION = 0.48
-# The working end's path around the pin, in the rope frame (u along the rope, v left).
-LOOP_PATH_UV = ((0.12, 0.14), (-0.02, 0.16), (-0.10, -0.02), (-0.12, -0.14))
+PIN_FRACTION = 0.30
+START_FRACTION = 0.35  # the loop begins here, just past the pin
+RADIUS_M = 0.05
 
 
 class MakeLoop(Primitive):
@@ -33,16 +33,32 @@ class MakeLoop(Primitive):
         self, scene: Scene, variation: Variation, rng: np.random.Generator
     ) -> tuple[GripperTrajectory, ...]:
         rope = scene.rope
-        u, v = rope_axes(rope.point_at(0.0), rope.point_at(1.0))
-        pin, b = rope.point_at(PIN_FRACTION), rope.point_at(0.985)
+        pin, s0, b = rope.point_at(PIN_FRACTION), rope.point_at(START_FRACTION), rope.point_at(0.985)
+        u = unit(s0[:2] - rope.point_at(START_FRACTION - 0.1)[:2])
+        v = np.array([-u[1], u[0]])
+        if np.dot(v, s0[:2]) > 0:  # turn towards the table's centre, away from its edge
+            v = -v
+        r = RADIUS_M * (1.0 + 5.0 * variation.target_offset_m[0])
+        centre = s0[:2] + r * v
         right = Motion("right", variation, rng)
         right.grasp_at(b, across(rope.tangent_at(0.985)))
-        lift = 0.15 * variation.height_scale
-        right.move(xyz(b[:2], lift), 0.7, jitter=False)
-        heights = (lift, 0.8 * lift, 0.05, GRASP_HEIGHT_M)
-        scale = 1.0 + 0.5 * np.asarray(variation.target_offset_m)
-        for (du, dv), z in zip(LOOP_PATH_UV, heights, strict=True):
-            right.move(xyz(pin[:2] + du * scale[0] * u + dv * scale[1] * v, z), 0.8)
+        right.move(xyz(b[:2], 0.12), 0.4, jitter=False)
+        # Hang the free rope above the loop's start, then lay it down: three quarters of a
+        # turn, across the standing part and straight out, descending as fast as rope is laid.
+        free = (0.985 - START_FRACTION) * rope.length_m
+        hang = free * variation.height_scale
+        right.move(xyz(s0[:2], hang), 1.0, jitter=False)
+        laid = 0.0
+        for theta in np.linspace(np.pi / 4, 3 * np.pi / 2, 6):
+            xy = centre + r * (np.sin(theta) * u - np.cos(theta) * v)
+            laid = r * theta
+            right.move(xyz(xy, max(hang - laid, 0.03)), 0.3)
+        cross = s0[:2] - r * u
+        laid += r
+        right.move(xyz(cross, hang - laid), 0.3)
+        tail = free - laid - 0.02
+        right.move(xyz(cross - 0.5 * tail * v, 0.5 * (hang - laid)), 0.3)
+        right.move(xyz(cross - tail * v, GRASP_HEIGHT_M), 0.4)
         right.release(lift_m=0.1)
 
         left = Motion("left", variation, rng)

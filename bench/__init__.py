@@ -1,0 +1,1 @@
+"""knotlog benchmarks, each runnable as `python -m bench.<name>`; they print tables."""

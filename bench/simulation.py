@@ -1,0 +1,182 @@
+"""Where a simulated step's time goes: `python -m bench.simulation [--steps N]`.
+
+Runs the default episodes until they hold N steps, timing physics, rendering, point-cloud
+processing and planning (rope estimation) by wrapping the functions `recorder.episode`
+calls; then times raw pybullet stepping of the same world, and prints both side by side.
+Times are exclusive: a timed call made inside another timed call counts only once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import functools
+import importlib
+import sys
+import time
+from collections.abc import Callable, Iterator
+from typing import ParamSpec, TypeVar
+
+from rich.console import Console
+from rich.table import Table
+
+P = ParamSpec("P")
+R = TypeVar("R")
+
+RAW_TICKS = 2400
+PROJECTED_STEPS = 300
+ROPE_HALF_EXTENT_M = (0.45, 0.33)  # as recorder.episode draws its ropes
+# (bucket, defining module, function); World.step is timed as "physics" separately.
+TIMED_FUNCTIONS = (
+    ("rendering", "recorder.camera", "render"),
+    ("point cloud", "recorder.camera", "scene_cloud"),
+    ("planning", "recorder.perception", "estimate_rope"),
+)
+BUCKETS = ("physics", *(bucket for bucket, _, _ in TIMED_FUNCTIONS))
+TIMED_NAMES = {
+    "physics": "World.step",
+    **{bucket: name for bucket, _, name in TIMED_FUNCTIONS},
+    "other": "the rest",
+}
+
+
+class Timers:
+    """Exclusive wall seconds per bucket, and the simulated time `World.step` advanced."""
+
+    def __init__(self) -> None:
+        self.seconds = dict.fromkeys(BUCKETS, 0.0)
+        self.simulated_ns = 0
+        self._children: list[float] = []  # per open timed call: time spent in timed callees
+
+    def wrap(self, bucket: str, fn: Callable[P, R]) -> Callable[P, R]:
+        @functools.wraps(fn)
+        def timed(*args: P.args, **kwargs: P.kwargs) -> R:
+            self._children.append(0.0)
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                elapsed = time.perf_counter() - start
+                self.seconds[bucket] += elapsed - self._children.pop()
+                if self._children:
+                    self._children[-1] += elapsed
+
+        return timed
+
+
+@contextlib.contextmanager
+def instrumented(timers: Timers) -> Iterator[None]:
+    """Patch the timed functions wherever a recorder module holds them; undo on exit."""
+    from recorder.world import World
+
+    importlib.import_module("recorder.episode")  # its namespace must exist before patching
+
+    undo: list[tuple[object, str, object]] = []
+    original_step = World.step
+    timed_step = timers.wrap("physics", original_step)
+
+    def step(self: World, n: int = 1) -> None:
+        timers.simulated_ns += n * self.physics.time_step_ns
+        timed_step(self, n)
+
+    undo.append((World, "step", original_step))
+    World.step = step  # type: ignore[method-assign]
+    for bucket, module_name, name in TIMED_FUNCTIONS:
+        original = getattr(importlib.import_module(module_name), name)
+        wrapped = timers.wrap(bucket, original)
+        for module_key, module in list(sys.modules.items()):
+            if module_key.startswith("recorder") and getattr(module, name, None) is original:
+                undo.append((module, name, original))
+                setattr(module, name, wrapped)
+    try:
+        yield
+    finally:
+        for owner, name, original in reversed(undo):
+            setattr(owner, name, original)
+
+
+def raw_physics(ticks: int = RAW_TICKS) -> tuple[float, float]:
+    """(wall s, simulated s) of stepping a world holding one resting rope."""
+    import numpy as np
+
+    from recorder.rope import random_centreline
+    from recorder.world import World
+
+    with World() as world:
+        rng = np.random.default_rng(0)
+        world.place_rope(
+            random_centreline(rng, world.rope_params, half_extent_m=ROPE_HALF_EXTENT_M)
+        )
+        start = time.perf_counter()
+        world.step(ticks)
+        wall_s = time.perf_counter() - start
+        return wall_s, ticks * world.physics.time_step_ns * 1e-9
+
+
+def run_episodes(n_steps: int, timers: Timers) -> tuple[int, float]:
+    """(steps, wall s) of the default episodes from seed 0 until they hold `n_steps`."""
+    from recorder import episode
+    from recorder.records import EpisodeSettings
+
+    steps = 0
+    start = time.perf_counter()
+    with instrumented(timers):
+        for _, records in episode.iter_episodes(0, EpisodeSettings(), steps=n_steps, episodes=None):
+            steps += sum(1 for _ in records)
+    return steps, time.perf_counter() - start
+
+
+def report(steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim_s: float) -> Table:
+    raw_rt = raw_sim_s / raw_wall_s  # simulated seconds per wall second, physics alone
+    sim_s = timers.simulated_ns * 1e-9
+    raw_equivalent_s = sim_s / raw_rt  # what raw physics would need for the same sim time
+    table = Table(title=f"simulation: {steps} steps of the default episodes")
+    for column in ("quantity", "value", "ratio vs raw physics"):
+        table.add_column(column, justify="left" if column == "quantity" else "right")
+    ticks_per_s = RAW_TICKS / raw_wall_s
+    table.add_row("raw physics, ticks/s", f"{ticks_per_s:,.0f}", "1.00×")
+    table.add_row("raw physics, sim s per wall s", f"{raw_rt:.2f}", "1.00×")
+    table.add_row("episodes, steps/s", f"{steps / wall_s:.3f}", "")
+    table.add_row(
+        "episodes, sim s per wall s", f"{sim_s / wall_s:.3f}", f"{sim_s / wall_s / raw_rt:.3f}×"
+    )
+    physics_s = timers.seconds["physics"]
+    if physics_s > 0:
+        rate = timers.simulated_ns * 1e-9 / physics_s / raw_rt
+        table.add_row("episodes, physics ticks/s", f"{ticks_per_s * rate:,.0f}", f"{rate:.2f}×")
+    other_s = wall_s - sum(timers.seconds.values())
+    for bucket, seconds in [*timers.seconds.items(), ("other", other_s)]:
+        ratio = f"{seconds / raw_equivalent_s:.2f}×" if raw_equivalent_s > 0 else "-"
+        table.add_row(
+            f"time: {bucket} ({TIMED_NAMES[bucket]})",
+            f"{seconds:.2f} s ({seconds / wall_s:.0%})",
+            ratio,
+        )
+    table.caption = "time ratios: against raw physics stepping the same simulated time"
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.simulation", description=__doc__)
+    parser.add_argument("--steps", type=int, default=60, metavar="N", help="default: 60")
+    args = parser.parse_args(argv)
+    if args.steps <= 0:
+        parser.error(f"--steps must be positive, got {args.steps}")
+    try:
+        importlib.import_module("recorder.episode")
+    except ImportError as e:
+        print(f"bench.simulation: recorder.episode is not importable ({e})", file=sys.stderr)
+        return 1
+    console = Console()
+    timers = Timers()
+    steps, wall_s = run_episodes(args.steps, timers)
+    raw_wall_s, raw_sim_s = raw_physics()
+    console.print(report(steps, wall_s, timers, raw_wall_s, raw_sim_s))
+    if steps:
+        projected = PROJECTED_STEPS * wall_s / steps
+        console.print(f"{PROJECTED_STEPS} steps would take {projected:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,52 @@
+"""Drag the loop's far side outward so there is room to pass the end through it."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from recorder.exceptions import PlanningError
+from recorder.primitives.base import Motion, Outcome, Primitive, Scene, Variation, across
+from recorder.primitives.frames import polygon_area, xyz
+from recorder.primitives.loop_geometry import first_loop
+from recorder.topology import Topology
+from recorder.trajectory import GripperTrajectory
+
+MIN_LOOP_AREA_M2 = 0.004
+PULL_M = 0.04
+FAR_SIDE = 0.65  # of the loop, walking from its crossing
+
+
+class OpenLoop(Primitive):
+    name = "open_loop"
+    grippers = ("right",)
+    crossings_expected = 1
+
+    def plan(
+        self, scene: Scene, variation: Variation, rng: np.random.Generator
+    ) -> tuple[GripperTrajectory, ...]:
+        loop = first_loop(scene.rope.skeleton_in_world, scene.topology)
+        if loop is None:
+            raise PlanningError(self.name, "no loop in view")
+        # Pull the far side straight away from the loop's centre: a narrow loop widens
+        # towards round, and the extra rope slides in from the free tail.
+        far = loop.point_at(FAR_SIDE)
+        out = loop.outward(far)
+        target = far[:2] + PULL_M * out + np.asarray(variation.target_offset_m) * 0.5
+        m = Motion("right", variation, rng)
+        m.grasp_at(far, across(np.array([-out[1], out[0]])))
+        m.move(xyz(far[:2], 0.015 * variation.height_scale), 0.3, jitter=False)
+        m.move(xyz(target, 0.015 * variation.height_scale), 0.8)
+        m.move(xyz(target, 0.008), 0.2, jitter=False)
+        m.release()
+        return (m.go_home(),)
+
+    def post_condition(
+        self, before: Topology, after: Topology, links: NDArray[np.float64]
+    ) -> Outcome:
+        if after.sequence != "uo":
+            return Outcome(False, "wrong_crossing")
+        loop = first_loop(links, after)
+        if loop is None or polygon_area(loop.points[:, :2]) < MIN_LOOP_AREA_M2:
+            return Outcome(False, "loop_too_small")
+        return Outcome(True, "ok")

@@ -1,0 +1,179 @@
+"""Bookkeeping for loops over episode steps (`simulate`, `record`): a running tally, the
+closing summary, and a transient progress bar on stderr.
+
+The bar is drawn only when stderr is a terminal, or when forced. It never writes to
+stdout: when stdout shares stderr's terminal, lines printed to `sys.stdout` while the bar
+is up are routed above the bar; when stdout is a pipe or a file it is left untouched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import TYPE_CHECKING, Literal, TextIO
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn
+
+if TYPE_CHECKING:
+    from recorder.records import StepResult
+
+ProgressMode = Literal["auto", "always", "never"]
+PROGRESS_MODES: tuple[ProgressMode, ...] = ("auto", "always", "never")
+
+
+@dataclass
+class StepTally:
+    """What a loop has produced so far."""
+
+    steps: int = 0
+    episodes: int = 0  # finished episodes
+    failures: int = 0
+    labels: Counter[str] = field(default_factory=Counter)
+    knotted: set[int] = field(default_factory=set)  # seeds of episodes that tied a knot
+    started: float = field(default_factory=time.perf_counter)
+
+    def add(self, result: StepResult) -> None:
+        from recorder.records import LABEL_FAILURE
+
+        self.steps += 1
+        self.failures += result.label == LABEL_FAILURE
+        self.labels[result.label] += 1
+        if result.overhand:
+            self.knotted.add(result.episode)
+
+    @property
+    def elapsed_s(self) -> float:
+        return max(time.perf_counter() - self.started, 1e-9)
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.steps / self.elapsed_s
+
+    def failure_rate(self) -> str:
+        return _percent(self.failures, self.steps)
+
+    def summary_lines(self) -> list[str]:
+        from recorder.records import LABEL_FAILURE
+
+        lines = [
+            f"steps         {self.steps}",
+            f"episodes      {self.episodes}",
+            "classes",
+        ]
+        order = sorted(self.labels, key=lambda label: (label == LABEL_FAILURE, label))
+        width = max((len(label) for label in order), default=0)
+        for label in order:
+            count = self.labels[label]
+            lines.append(f"  {label:<{width}}  {count:>6}  {_percent(count, self.steps):>6}")
+        lines += [
+            f"failure rate  {self.failure_rate()}",
+            f"knots tied    {len(self.knotted)}",
+            f"steps/s       {self.steps_per_s:.2f}",
+        ]
+        return lines
+
+
+def _percent(part: int, whole: int) -> str:
+    return f"{part / whole:.1%}" if whole else "-"
+
+
+def add_progress_argument(parser: argparse.ArgumentParser) -> None:
+    """The `--progress auto|always|never` option shared by the recording commands."""
+    parser.add_argument(
+        "--progress",
+        choices=PROGRESS_MODES,
+        default="auto",
+        help="progress bar on stderr; auto: only when stderr is a terminal (default: auto)",
+    )
+
+
+def _is_tty(stream: TextIO) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def _same_terminal(a: TextIO, b: TextIO) -> bool:
+    try:
+        return (
+            _is_tty(a)
+            and _is_tty(b)
+            and os.path.samestat(os.fstat(a.fileno()), os.fstat(b.fileno()))
+        )
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+class StepProgress:
+    """Shows a tally: steps done, steps/s, episodes done, failure rate so far. The bar
+    counts towards `total_steps`, or `total_episodes` when only that is given.
+
+    A context manager; call `refresh` after each step and episode. Disabled, it is a no-op.
+    """
+
+    def __init__(
+        self,
+        tally: StepTally,
+        *,
+        total_steps: int | None = None,
+        total_episodes: int | None = None,
+        mode: ProgressMode = "auto",
+        description: str = "simulating",
+    ) -> None:
+        self.tally, self.total_episodes = tally, total_episodes
+        self._total_steps, self._description = total_steps, description
+        self._enabled = mode == "always" or (mode == "auto" and _is_tty(sys.stderr))
+        self._forced = mode == "always"
+        self._by_episodes = total_steps is None and total_episodes is not None
+        self._progress: Progress | None = None
+        self._task: TaskID | None = None
+
+    def __enter__(self) -> StepProgress:
+        if not self._enabled:
+            return self
+        self._progress = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[detail]}"),
+            console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
+            transient=True,
+            redirect_stdout=_same_terminal(sys.stdout, sys.stderr),
+            redirect_stderr=True,
+        )
+        self._progress.start()
+        total = self.total_episodes if self._by_episodes else self._total_steps
+        self._task = self._progress.add_task(self._description, total=total, detail=self._detail())
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
+
+    def _detail(self) -> str:
+        """What follows the bar's count: the other quantities, formatted."""
+        tally = self.tally
+        parts = [f"{tally.steps_per_s:.2f} steps/s", f"failure rate {tally.failure_rate()}"]
+        if self._by_episodes:
+            parts.insert(0, f"episodes · {tally.steps} steps")
+        else:
+            parts.insert(0, f"steps · {tally.episodes} episodes")
+        return " · ".join(parts)
+
+    def refresh(self) -> None:
+        if self._progress is not None and self._task is not None:
+            done = self.tally.episodes if self._by_episodes else self.tally.steps
+            self._progress.update(self._task, completed=done, detail=self._detail())
