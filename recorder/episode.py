@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from recorder import camera as cam
 from recorder import perception
 from recorder.executor import execute
-from recorder.primitives import SEQUENCE, Scene, Variation
+from recorder.primitives import SEQUENCE, RopeState, Scene, Variation
 from recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
 from recorder.rope import random_centreline
 from recorder.topology import Topology, analyse
@@ -104,12 +104,11 @@ def run_episode(
                 if settings.noise > 0
                 else Variation.nominal()
             )
-            before = _truth(rope.link_positions(), standing_link)
-            trajectories = primitive.plan(scene, variation, plan_rng)
-            trace = execute(world, StepPlan(primitive.name, trajectories))
-            links = _oriented(rope.link_positions(), standing_link)
-            after = analyse(links)
-            outcome = primitive.judge(before, after, links, trace)
+            before = _rope_state(rope.link_positions(), standing_link)
+            plan = primitive.plan(scene, variation, plan_rng)
+            trace = execute(world, StepPlan(primitive.name, plan.trajectories))
+            after = _rope_state(rope.link_positions(), standing_link)
+            outcome = primitive.judge(before, after, plan, trace)
             yield StepRecord(
                 result=StepResult(
                     episode=seed,
@@ -117,9 +116,9 @@ def run_episode(
                     attempted=primitive.name,
                     label=primitive.name if outcome.success else LABEL_FAILURE,
                     reason=outcome.reason,
-                    crossings_before=before.sequence,
-                    crossings_after=after.sequence,
-                    overhand=after.overhand,
+                    crossings_before=before.topology.sequence,
+                    crossings_after=after.topology.sequence,
+                    overhand=after.topology.overhand,
                     start_time_ns=start_ns,
                     end_time_ns=world.time_ns,
                 ),
@@ -140,12 +139,10 @@ def run_episode(
                     return
 
 
-def _oriented(links: NDArray[np.float64], standing_link: int) -> NDArray[np.float64]:
-    return links if standing_link == 0 else links[::-1]
-
-
-def _truth(links: NDArray[np.float64], standing_link: int) -> Topology:
-    return analyse(_oriented(links, standing_link))
+def _rope_state(links: NDArray[np.float64], standing_link: int) -> RopeState:
+    """Ground truth for the judge, walked from the end the robot treats as standing."""
+    oriented = links if standing_link == 0 else links[::-1]
+    return RopeState(oriented, analyse(oriented))
 
 
 def iter_episodes(

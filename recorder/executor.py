@@ -56,7 +56,7 @@ def execute(world: World, plan: StepPlan) -> StepTrace:
     trace = StepTrace()
     dt_ns = world.physics.time_step_ns
     n_ticks = int(np.ceil(plan.duration_s * 1e9 / dt_ns))
-    tick_times_s = np.arange(n_ticks + 1) * (dt_ns * 1e-9)
+    tick_times_s = np.arange(n_ticks + 1, dtype=np.float64) * (dt_ns * 1e-9)
     sampled = {t.gripper: t.sample(tick_times_s) for t in plan.trajectories}
     for tick in range(n_ticks + 1):
         for name, (positions, quats, closed) in sampled.items():

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from recorder.primitives.base import Outcome, Primitive, Scene, Variation
+from recorder.primitives.base import Outcome, Plan, Primitive, RopeState, Scene, Variation
 from recorder.primitives.make_loop import MakeLoop
 from recorder.primitives.open_loop import OpenLoop
 from recorder.primitives.pass_through import PassThrough
@@ -21,4 +21,14 @@ SEQUENCE: tuple[Primitive, ...] = (
 REGISTRY: dict[str, Primitive] = {p.name: p for p in SEQUENCE}
 NAMES: tuple[str, ...] = tuple(REGISTRY)
 
-__all__ = ["NAMES", "REGISTRY", "SEQUENCE", "Outcome", "Primitive", "Scene", "Variation"]
+__all__ = [
+    "NAMES",
+    "REGISTRY",
+    "SEQUENCE",
+    "Outcome",
+    "Plan",
+    "Primitive",
+    "RopeState",
+    "Scene",
+    "Variation",
+]

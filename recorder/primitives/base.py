@@ -5,14 +5,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from recorder.executor import StepTrace
 from recorder.geometry import Pose
-from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from recorder.perception import RopeEstimate
@@ -28,7 +27,7 @@ class Scene:
     """What a planner may use: the camera's cloud and what perception made of it."""
 
     points_in_world: NDArray[np.float32]
-    rope: "RopeEstimate"  # oriented so that fraction 0 is the standing end, 1 the working end
+    rope: RopeEstimate  # oriented so that fraction 0 is the standing end, 1 the working end
     topology: Topology  # of the perceived skeleton
 
 
@@ -61,6 +60,26 @@ class Variation:
 
 
 @dataclass(frozen=True)
+class Plan:
+    """A step's trajectories, and where the planner means the moved rope point to end up
+    (the post-condition checks it got there)."""
+
+    trajectories: tuple[GripperTrajectory, ...]
+    goal_xy: NDArray[np.float64] | None = None
+
+
+@dataclass(frozen=True)
+class RopeState:
+    """The settled rope as physics has it: link centres walked from the standing end."""
+
+    links: NDArray[np.float64]
+    topology: Topology
+
+    def nearest_link_m(self, xy: NDArray[np.float64]) -> float:
+        return float(np.min(np.linalg.norm(self.links[:, :2] - xy, axis=1)))
+
+
+@dataclass(frozen=True)
 class Outcome:
     success: bool
     reason: str
@@ -72,18 +91,16 @@ class Primitive(ABC):
     crossings_expected: ClassVar[int]  # perceived crossings this primitive starts from
 
     @abstractmethod
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> tuple[
-        GripperTrajectory, ...
-    ]: ...
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan: ...
 
     @abstractmethod
-    def post_condition(self, before: Topology, after: Topology, links: NDArray[np.float64]) -> Outcome:
-        """Judge the settled rope; `links` are its link centres in world."""
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        """Judge the settled rope after the step against the rope before it."""
 
-    def judge(
-        self, before: Topology, after: Topology, links: NDArray[np.float64], trace: StepTrace
-    ) -> Outcome:
-        outcome = self.post_condition(before, after, links)
+    def judge(self, before: RopeState, after: RopeState, plan: Plan, trace: StepTrace) -> Outcome:
+        """The post-condition decides success; a failure's reason names the first thing
+        that went wrong physically (a grasp that held nothing, a link that slipped)."""
+        outcome = self.post_condition(before, after, plan)
         if outcome.success:
             return outcome
         if trace.missed_grasp:
@@ -116,10 +133,14 @@ class Motion:
         self.waypoints.append(Waypoint(self.time_s, Pose.top_down(p, self.yaw), self.closed))
         return self
 
-    def move(self, position: NDArray[np.float64], duration_s: float, *, jitter: bool = True) -> Motion:
+    def move(
+        self, position: NDArray[np.float64], duration_s: float, *, jitter: bool = True
+    ) -> Motion:
         return self._add(position, duration_s, jitter)
 
-    def grasp_at(self, point: NDArray[np.float64], yaw: float, *, approach_m: float = 0.06) -> Motion:
+    def grasp_at(
+        self, point: NDArray[np.float64], yaw: float, *, approach_m: float = 0.06
+    ) -> Motion:
         """Descend on a rope point with the jaws across it, then close."""
         self.yaw = yaw
         target = np.asarray(point, dtype=np.float64).copy()

@@ -21,7 +21,7 @@ class Loop:
         return np.asarray(self.points[:, :2].mean(axis=0), dtype=np.float64)
 
     def point_at(self, fraction: float) -> NDArray[np.float64]:
-        i = int(round(fraction * (len(self.points) - 1)))
+        i = round(fraction * (len(self.points) - 1))
         return np.asarray(self.points[i], dtype=np.float64)
 
     def outward(self, point: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -4,23 +4,22 @@ round a circle and across the standing part: one crossing, the working strand ov
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
     Outcome,
+    Plan,
     Primitive,
+    RopeState,
     Scene,
     Variation,
     across,
 )
 from recorder.primitives.frames import unit, xyz
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory
 
-PIN_FRACTION = 0.30
-START_FRACTION = 0.35  # the loop begins here, just past the pin
+PIN_FRACTION = 0.25
+START_FRACTION = 0.30  # the loop begins here, just past the pin
 RADIUS_M = 0.05
 
 
@@ -29,11 +28,10 @@ class MakeLoop(Primitive):
     grippers = ("left", "right")
     crossings_expected = 0
 
-    def plan(
-        self, scene: Scene, variation: Variation, rng: np.random.Generator
-    ) -> tuple[GripperTrajectory, ...]:
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
-        pin, s0, b = rope.point_at(PIN_FRACTION), rope.point_at(START_FRACTION), rope.point_at(0.985)
+        pin, s0 = rope.point_at(PIN_FRACTION), rope.point_at(START_FRACTION)
+        b = rope.point_at(0.985)
         u = unit(s0[:2] - rope.point_at(START_FRACTION - 0.1)[:2])
         v = np.array([-u[1], u[0]])
         if np.dot(v, s0[:2]) > 0:  # turn towards the table's centre, away from its edge
@@ -65,11 +63,9 @@ class MakeLoop(Primitive):
         left.grasp_at(pin, across(rope.tangent_at(PIN_FRACTION)))
         left.wait_until(right.time_s - 0.4)
         left.release()
-        return (left.go_home(), right.go_home())
+        return Plan((left.go_home(), right.go_home()))
 
-    def post_condition(
-        self, before: Topology, after: Topology, links: NDArray[np.float64]
-    ) -> Outcome:
-        if after.sequence != "uo":
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        if after.topology.sequence != "uo":
             return Outcome(False, "wrong_crossing")
         return Outcome(True, "ok")

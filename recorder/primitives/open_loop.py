@@ -3,17 +3,24 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from recorder.exceptions import PlanningError
-from recorder.primitives.base import Motion, Outcome, Primitive, Scene, Variation, across
+from recorder.primitives.base import (
+    Motion,
+    Outcome,
+    Plan,
+    Primitive,
+    RopeState,
+    Scene,
+    Variation,
+    across,
+)
 from recorder.primitives.frames import polygon_area, xyz
 from recorder.primitives.loop_geometry import first_loop
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory
 
+GOAL_TOLERANCE_M = 0.015  # the pulled side must reach its goal
 MIN_LOOP_AREA_M2 = 0.004
-PULL_M = 0.04
+PULL_M = 0.025
 FAR_SIDE = 0.65  # of the loop, walking from its crossing
 
 
@@ -22,9 +29,7 @@ class OpenLoop(Primitive):
     grippers = ("right",)
     crossings_expected = 1
 
-    def plan(
-        self, scene: Scene, variation: Variation, rng: np.random.Generator
-    ) -> tuple[GripperTrajectory, ...]:
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         loop = first_loop(scene.rope.skeleton_in_world, scene.topology)
         if loop is None:
             raise PlanningError(self.name, "no loop in view")
@@ -32,21 +37,23 @@ class OpenLoop(Primitive):
         # towards round, and the extra rope slides in from the free tail.
         far = loop.point_at(FAR_SIDE)
         out = loop.outward(far)
-        target = far[:2] + PULL_M * out + np.asarray(variation.target_offset_m) * 0.5
+        goal = far[:2] + PULL_M * out
+        target = goal + np.asarray(variation.target_offset_m) * 0.5
         m = Motion("right", variation, rng)
         m.grasp_at(far, across(np.array([-out[1], out[0]])))
         m.move(xyz(far[:2], 0.015 * variation.height_scale), 0.3, jitter=False)
         m.move(xyz(target, 0.015 * variation.height_scale), 0.8)
         m.move(xyz(target, 0.008), 0.2, jitter=False)
         m.release()
-        return (m.go_home(),)
+        return Plan((m.go_home(),), goal_xy=goal)
 
-    def post_condition(
-        self, before: Topology, after: Topology, links: NDArray[np.float64]
-    ) -> Outcome:
-        if after.sequence != "uo":
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        if after.topology.sequence != "uo":
             return Outcome(False, "wrong_crossing")
-        loop = first_loop(links, after)
+        assert plan.goal_xy is not None
+        if after.nearest_link_m(plan.goal_xy) > GOAL_TOLERANCE_M:
+            return Outcome(False, "loop_not_opened")
+        loop = first_loop(after.links, after.topology)
         if loop is None or polygon_area(loop.points[:, :2]) < MIN_LOOP_AREA_M2:
             return Outcome(False, "loop_too_small")
         return Outcome(True, "ok")

@@ -1,4 +1,5 @@
-"""Carry the working end out of the loop over its far side: the overhand diagram."""
+"""Carry the tucked end across the loop and out over its far side: the overhand diagram
+(2 -> 3 crossings, the end over)."""
 
 from __future__ import annotations
 
@@ -10,15 +11,18 @@ from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
     Outcome,
+    Plan,
     Primitive,
+    RopeState,
     Scene,
     Variation,
     across,
 )
 from recorder.primitives.frames import xyz
 from recorder.primitives.loop_geometry import first_loop
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory
+
+CARRY_M = 0.08  # high enough that the trailing tail rides over the far side
+EXIT_M = 0.07  # how far beyond the far side the end is laid
 
 
 class PassThrough(Primitive):
@@ -26,29 +30,33 @@ class PassThrough(Primitive):
     grippers = ("right",)
     crossings_expected = 2
 
-    def plan(
-        self, scene: Scene, variation: Variation, rng: np.random.Generator
-    ) -> tuple[GripperTrajectory, ...]:
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
         loop = first_loop(rope.skeleton_in_world, scene.topology)
         if loop is None:
             raise PlanningError(self.name, "no loop in view")
-        r = loop.point_at(0.75)
-        exit_xy = r[:2] + 0.08 * loop.outward(r) + np.asarray(variation.target_offset_m) * 0.5
         b = rope.point_at(0.985)
-        lift = 0.07 * variation.height_scale
+        # The far side is the part of the loop straight across from the tucked end.
+        r = loop.point_at(_far_fraction(loop.points, b))
+        out = loop.outward(r)
+        exit_xy = r[:2] + EXIT_M * out + np.asarray(variation.target_offset_m) * 0.5
+        lift = CARRY_M * variation.height_scale
         m = Motion("right", variation, rng)
         m.grasp_at(b, across(rope.tangent_at(0.985)))
         m.move(xyz(b[:2], lift), 0.5, jitter=False)
         m.move(xyz(r[:2], lift), 0.8)
-        m.move(xyz(exit_xy, lift * 0.5), 0.6)
+        m.move(xyz(exit_xy, 0.4 * lift), 0.6)
         m.move(xyz(exit_xy, GRASP_HEIGHT_M), 0.3, jitter=False)
         m.release()
-        return (m.go_home(),)
+        return Plan((m.go_home(),))
 
-    def post_condition(
-        self, before: Topology, after: Topology, links: NDArray[np.float64]
-    ) -> Outcome:
-        if not after.overhand:
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        if not after.topology.overhand:
             return Outcome(False, "wrong_crossing")
         return Outcome(True, "ok")
+
+
+def _far_fraction(points: NDArray[np.float64], end: NDArray[np.float64]) -> float:
+    """Fraction along the loop of its point farthest from the end, kept off both ends."""
+    d = np.linalg.norm(points[:, :2] - end[:2], axis=1)
+    return float(np.clip(np.argmax(d) / (len(points) - 1), 0.4, 0.85))

@@ -3,14 +3,21 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-from recorder.primitives.base import Motion, Outcome, Primitive, Scene, Variation, across
+from recorder.primitives.base import (
+    Motion,
+    Outcome,
+    Plan,
+    Primitive,
+    RopeState,
+    Scene,
+    Variation,
+    across,
+)
 from recorder.primitives.frames import end_to_end_m, unit, xyz
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory
 
 STAGING_XY = np.array([0.40, -0.02])  # where the working end is laid, room for the loop
+GOAL_TOLERANCE_M = 0.06
 
 
 class Straighten(Primitive):
@@ -18,14 +25,13 @@ class Straighten(Primitive):
     grippers = ("right",)
     crossings_expected = 0
 
-    def plan(
-        self, scene: Scene, variation: Variation, rng: np.random.Generator
-    ) -> tuple[GripperTrajectory, ...]:
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
         a, b = rope.point_at(0.0), rope.point_at(0.985)
         out = STAGING_XY - a[:2]
         reach = min(0.82 * rope.length_m, float(np.linalg.norm(out)))
-        target = a[:2] + reach * unit(out) + np.asarray(variation.target_offset_m)
+        goal = a[:2] + reach * unit(out)
+        target = goal + np.asarray(variation.target_offset_m)
         carry = 0.03 * variation.height_scale
         m = Motion("right", variation, rng)
         m.grasp_at(b, across(rope.tangent_at(0.985)))
@@ -34,13 +40,14 @@ class Straighten(Primitive):
         m.move(xyz(target, carry), 0.7)
         m.move(xyz(target, 0.008), 0.3, jitter=False)
         m.release()
-        return (m.go_home(),)
+        return Plan((m.go_home(),), goal_xy=goal)
 
-    def post_condition(
-        self, before: Topology, after: Topology, links: NDArray[np.float64]
-    ) -> Outcome:
-        if after.n_crossings:
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        if after.topology.n_crossings:
             return Outcome(False, "wrong_crossing")
-        if end_to_end_m(links) < 0.7 * len(links) * 0.02:
+        assert plan.goal_xy is not None
+        if np.linalg.norm(after.links[-1, :2] - plan.goal_xy) > GOAL_TOLERANCE_M:
+            return Outcome(False, "end_off_target")
+        if end_to_end_m(after.links) < 0.7 * len(after.links) * 0.02:
             return Outcome(False, "not_extended")
         return Outcome(True, "ok")

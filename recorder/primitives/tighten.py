@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-from recorder.primitives.base import Motion, Outcome, Primitive, Scene, Variation, across
+from recorder.primitives.base import (
+    Motion,
+    Outcome,
+    Plan,
+    Primitive,
+    RopeState,
+    Scene,
+    Variation,
+    across,
+)
 from recorder.primitives.frames import end_to_end_m, unit, xyz
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory
 
 PULL_M = 0.07
 MIN_GAIN_M = 0.03
@@ -19,9 +25,7 @@ class Tighten(Primitive):
     grippers = ("left", "right")
     crossings_expected = 3
 
-    def plan(
-        self, scene: Scene, variation: Variation, rng: np.random.Generator
-    ) -> tuple[GripperTrajectory, ...]:
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
         knot = rope.skeleton_in_world[:, :2].mean(axis=0)
         motions = []
@@ -35,11 +39,11 @@ class Tighten(Primitive):
             m.release()
             motions.append(m)
         end = max(m.time_s for m in motions)
-        return tuple(m.wait_until(end).go_home() for m in motions)
+        return Plan(tuple(m.wait_until(end).go_home() for m in motions))
 
-    def post_condition(
-        self, before: Topology, after: Topology, links: NDArray[np.float64]
-    ) -> Outcome:
-        if not after.overhand:
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        if not after.topology.overhand:
             return Outcome(False, "knot_lost")
+        if end_to_end_m(after.links) - end_to_end_m(before.links) < MIN_GAIN_M:
+            return Outcome(False, "not_tightened")
         return Outcome(True, "ok")

@@ -8,26 +8,26 @@ it outward over the end and lays it down, so the end now lies inside, under it.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from recorder.exceptions import PlanningError
 from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
     Outcome,
+    Plan,
     Primitive,
+    RopeState,
     Scene,
     Variation,
     across,
 )
-from recorder.primitives.frames import xyz
+from recorder.primitives.frames import unit, xyz
 from recorder.primitives.loop_geometry import first_loop
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory
 
 NEAR_SIDE = 0.25  # where on the loop (from its crossing) the near side is taken
-END_OUT_M = 0.025  # the end is laid this far outside the near side
-SWEEP_M = 0.09  # and the near side is carried this far out, over it
+END_OUT_M = 0.025  # the end is laid this far outside it
+SWING_M = 0.11  # after swinging out this far
+SWEEP_M = 0.08  # the near side is carried this far out, over the end
 LIFT_M = 0.06
 
 
@@ -36,30 +36,31 @@ class TuckUnder(Primitive):
     grippers = ("left", "right")
     crossings_expected = 1
 
-    def plan(
-        self, scene: Scene, variation: Variation, rng: np.random.Generator
-    ) -> tuple[GripperTrajectory, ...]:
+    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
         loop = first_loop(rope.skeleton_in_world, scene.topology)
         if loop is None:
             raise PlanningError(self.name, "no loop in view")
         q = loop.point_at(NEAR_SIDE)
         out = loop.outward(q)
-        tangential = np.array([-out[1], out[0]])
+        along = unit(loop.point_at(NEAR_SIDE + 0.05)[:2] - loop.point_at(NEAR_SIDE - 0.05)[:2])
         offset = np.asarray(variation.target_offset_m)
 
-        # Right: bring the end in from outside, radially, so its last stretch points at q.
+        # Left: hold the near side down while the end is brought in beside it.
+        left = Motion("left", variation, rng)
+        left.grasp_at(q, across(along))
+
+        # Right: swing the end out wide, back towards the crossing, then bring it in
+        # radially, so the tail stays clear of the sweep and its last stretch points at q.
         b = rope.point_at(0.985)
         right = Motion("right", variation, rng)
         right.grasp_at(b, across(rope.tangent_at(0.985)))
         right.move(xyz(b[:2], 0.03), 0.3, jitter=False)
-        right.move(xyz(q[:2] + 0.09 * out, 0.03), 0.8)
+        right.move(xyz(q[:2] + SWING_M * out - 0.04 * along, 0.03), 0.8)
         right.move(xyz(q[:2] + END_OUT_M * out + offset, GRASP_HEIGHT_M), 0.5)
         right.release()
 
-        # Left: lift the near side and lay it down beyond the end.
-        left = Motion("left", variation, rng)
-        left.grasp_at(q, across(tangential))
+        # Left: then lift the near side, carry it out over the end and lay it down beyond.
         left.wait_until(right.time_s)
         lift = LIFT_M * variation.height_scale
         left.move(xyz(q[:2] + 0.4 * SWEEP_M * out, lift), 0.5)
@@ -67,11 +68,9 @@ class TuckUnder(Primitive):
         left.move(xyz(q[:2] + SWEEP_M * out, 0.008), 0.3, jitter=False)
         left.release()
         end = left.time_s
-        return (left.go_home(), right.wait_until(end).go_home())
+        return Plan((left.go_home(), right.wait_until(end).go_home()))
 
-    def post_condition(
-        self, before: Topology, after: Topology, links: NDArray[np.float64]
-    ) -> Outcome:
-        if after.sequence != "uoou":
+    def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
+        if after.topology.sequence != "uoou":
             return Outcome(False, "wrong_crossing")
         return Outcome(True, "ok")

@@ -1,0 +1,81 @@
+"""Primitives judged by physics: nominal plans tie the knot; a missed grasp is a failure."""
+
+from __future__ import annotations
+
+import collections
+import subprocess
+import sys
+from functools import cache
+
+import numpy as np
+import pytest
+
+from recorder import camera as cam
+from recorder.episode import _Eyes, iter_episodes, run_episode
+from recorder.executor import execute
+from recorder.primitives import NAMES, REGISTRY, Variation
+from recorder.records import LABEL_FAILURE, EpisodeSettings, StepResult
+from recorder.topology import analyse
+from recorder.trajectory import StepPlan
+from recorder.world import World
+
+NOMINAL_SEEDS = (0, 1, 2)
+
+
+@cache
+def nominal_episode(seed: int) -> tuple[StepResult, ...]:
+    return tuple(r.result for r in run_episode(seed, EpisodeSettings(noise=0.0)))
+
+
+@pytest.mark.parametrize("seed", NOMINAL_SEEDS)
+def test_at_noise_zero_every_step_succeeds_and_the_episode_ends_in_an_overhand(
+    seed: int,
+) -> None:
+    results = nominal_episode(seed)
+    assert [r.label for r in results] == list(NAMES), [(r.attempted, r.reason) for r in results]
+    assert results[-1].overhand
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_each_primitive_succeeds_on_a_clean_scene_at_noise_zero(name: str) -> None:
+    for seed in NOMINAL_SEEDS:
+        step = next(r for r in nominal_episode(seed) if r.attempted == name)
+        assert step.label == name, f"seed {seed}: {step.reason}"
+
+
+def test_a_grasp_aimed_five_centimetres_beside_the_rope_is_a_missed_grasp() -> None:
+    straighten = REGISTRY["straighten"]
+    with World() as world:
+        n = world.rope_params.n_links
+        x = (np.arange(n) - (n - 1) / 2) * world.rope_params.link_length_m
+        rope = world.place_rope(np.stack([x, np.zeros(n), np.full(n, 0.005)], axis=1))
+        world.settle()
+        eyes = _Eyes(cam.Camera.overhead(), EpisodeSettings(), np.random.default_rng(0))
+        scene, _ = eyes.look(world, images=False)
+        beside = Variation((0.0, 0.05), (0.0, 0.0), 1.0, 1.0, 0.0)  # rope lies along x
+        rng = np.random.default_rng(0)
+        trace = execute(world, StepPlan("straighten", straighten.plan(scene, beside, rng)))
+        before = analyse(rope.link_positions())
+        outcome = straighten.judge(
+            before, analyse(rope.link_positions()), rope.link_positions(), trace
+        )
+    assert (outcome.success, outcome.reason) == (False, "missed_grasp")
+
+
+def test_the_same_seed_prints_identical_jsonl_twice() -> None:
+    command = [sys.executable, "-m", "recorder.cli", "simulate", "--episodes", "1"]
+    command += ["--seed", "7", "--format", "jsonl", "--progress", "never"]
+    runs = [subprocess.run(command, capture_output=True, text=True, check=True) for _ in "ab"]
+    assert runs[0].stdout == runs[1].stdout
+    assert runs[0].stdout.count("\n") >= 1
+
+
+@pytest.mark.slow
+def test_the_default_dataset_has_a_quarter_to_two_fifths_failures_and_every_primitive() -> None:
+    labels: collections.Counter[str] = collections.Counter()
+    for _, steps in iter_episodes(0, EpisodeSettings(), steps=300, episodes=None):
+        labels.update(r.result.label for r in steps)
+    total = sum(labels.values())
+    assert 0.25 <= labels[LABEL_FAILURE] / total <= 0.40, labels
+    for name in NAMES:
+        assert labels[name] / total >= 0.08, labels
