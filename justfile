@@ -8,9 +8,10 @@ py := venv + "/bin/python"
 setup:
     bash .ci/setup
 
-# Record the default dataset (~300 steps) and summarise it.
+# Record the default dataset (~300 steps) into logs/default, then summarise a file of it.
 demo:
-    {{py}} -m recorder.cli simulate --steps 300 --seed 0 --format table
+    {{py}} -m recorder.cli record --out logs/default --steps 300 --seed 0 --workers 2 --overwrite
+    {{py}} -m recorder.cli info logs/default/episode-0.mcap
 
 # Fast test suite (< 15 minutes).
 test *ARGS:
@@ -29,3 +30,8 @@ lint:
 # Benchmarks: print side-by-side tables.
 bench:
     {{py}} -m bench.simulation
+    {{py}} -m bench.logging
+
+# Regenerate schemas/generated/ from schemas/knotlog/*.proto (protoc from grpcio-tools).
+schemas:
+    {{py}} -m schemas.build

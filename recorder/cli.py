@@ -140,7 +140,8 @@ def _table_cell(value: object) -> str:
     return str(value) if value != "" else "-"
 
 
-def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
+def add_episode_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that choose episodes and their settings (`simulate`, `record`)."""
     amount = parser.add_mutually_exclusive_group()
     amount.add_argument(
         "--steps",
@@ -164,11 +165,10 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="M",
         help="depth noise std in metres at 1 m range (default: EpisodeSettings.depth_noise_m)",
     )
-    parser.add_argument("--format", choices=("table", "jsonl"), default="table")
-    add_progress_argument(parser)
 
 
-def run_simulate(args: argparse.Namespace) -> int:
+def episode_settings(args: argparse.Namespace) -> EpisodeSettings:
+    """`EpisodeSettings` with the options of `add_episode_arguments` applied."""
     with simulator_import():
         from recorder.records import EpisodeSettings
 
@@ -177,9 +177,26 @@ def run_simulate(args: argparse.Namespace) -> int:
         settings = replace(settings, noise=args.noise)
     if args.depth_noise is not None:
         settings = replace(settings, depth_noise_m=args.depth_noise)
+    if getattr(args, "max_steps", None) is not None:
+        settings = replace(settings, max_steps=args.max_steps)
+    return settings
+
+
+def step_target(args: argparse.Namespace) -> int | None:
+    """--steps, or the default when neither --steps nor --episodes was given."""
     steps: int | None = args.steps
-    if steps is None and args.episodes is None:
-        steps = DEFAULT_STEPS
+    return DEFAULT_STEPS if steps is None and args.episodes is None else steps
+
+
+def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    add_episode_arguments(parser)
+    parser.add_argument("--format", choices=("table", "jsonl"), default="table")
+    add_progress_argument(parser)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    settings = episode_settings(args)
+    steps = step_target(args)
     jsonl = args.format == "jsonl"
     if not jsonl:
         print(table_row([name for name, _, _ in TABLE_COLUMNS]), flush=True)
@@ -210,6 +227,82 @@ COMMANDS.append(
         "run episodes and print each step's outcome, then a summary",
         add_simulate_arguments,
         run_simulate,
+    )
+)
+
+
+# -- knotlog record and knotlog info (recorder.log.commands runs them) ----------------
+
+DEFAULT_OUT = "logs/default"
+
+
+def add_record_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out",
+        default=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"folder of the episode files (default: {DEFAULT_OUT})",
+    )
+    add_episode_arguments(parser)
+    parser.add_argument(
+        "--max-steps",
+        type=positive_int,
+        metavar="N",
+        help="end each episode after N steps (default: EpisodeSettings.max_steps)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="worker processes, each recording whole episodes (default: 1)",
+    )
+    parser.add_argument(
+        "--images", action="store_true", help="also log the camera's colour and depth images"
+    )
+    existing = parser.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--resume",
+        action="store_true",
+        help="complete the recording in a non-empty --out: keep finished episodes, "
+        "discard .partial files",
+    )
+    existing.add_argument(
+        "--overwrite", action="store_true", help="delete the episode files in --out first"
+    )
+    add_progress_argument(parser)
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from recorder.log.commands import record
+
+    return record(args)
+
+
+def add_info_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("files", nargs="+", metavar="FILE", help="episode files (.mcap)")
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from recorder.log.commands import info
+
+    return info(args)
+
+
+COMMANDS.append(
+    Command(
+        "record",
+        "record episodes to MCAP files, one per episode, with worker processes",
+        add_record_arguments,
+        run_record,
+    )
+)
+COMMANDS.append(
+    Command(
+        "info",
+        "summarise episode files: seed, steps and labels, topics, duration, size",
+        add_info_arguments,
+        run_info,
     )
 )
 

@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from recorder import camera as cam
 from recorder import perception
+from recorder.exceptions import PlanningError
 from recorder.executor import execute
 from recorder.primitives import SEQUENCE, RopeState, Scene, Variation
 from recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
@@ -61,8 +62,11 @@ class _Eyes:
 
 
 def _next_primitive(progress: int, perceived: Topology) -> int | None:
-    """Index of the primitive to try next; None when the rope is in no state we can fix."""
-    if SEQUENCE[progress].crossings_expected == perceived.n_crossings:
+    """The primitive to try next, or None when the rope is in no state a primitive starts
+    from: the sequence moves on after a success and retries after a failure while the rope
+    shows the crossings that primitive starts from; a rope seen with no crossing left
+    starts over from `straighten`."""
+    if perceived.n_crossings == SEQUENCE[progress].crossings_expected:
         return progress
     if perceived.n_crossings == 0:
         return 0
@@ -97,7 +101,7 @@ def run_episode(
                 standing_link = 0 if d0 <= d1 else -1
             index = _next_primitive(progress, scene.topology)
             if index is None:
-                return
+                return  # tangled in a way no primitive starts from: the episode ends here
             primitive = SEQUENCE[index]
             variation = (
                 Variation.draw(plan_rng, settings.noise)
@@ -105,7 +109,10 @@ def run_episode(
                 else Variation.nominal()
             )
             before = _rope_state(rope.link_positions(), standing_link)
-            plan = primitive.plan(scene, variation, plan_rng)
+            try:
+                plan = primitive.plan(scene, variation, plan_rng)
+            except PlanningError:
+                return  # nothing the robot can see to act on: the episode ends here
             trace = execute(world, StepPlan(primitive.name, plan.trajectories))
             after = _rope_state(rope.link_positions(), standing_link)
             outcome = primitive.judge(before, after, plan, trace)

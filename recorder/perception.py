@@ -1,12 +1,12 @@
-"""The rope as seen by the camera: an ordered skeleton estimated from the scene point cloud.
+"""The rope as the camera sees it: an ordered skeleton estimated from the scene point cloud.
 
-Tracing works in the table plane (x, y). Seen from above the rope's footprint is
-continuous even where it passes under itself (the over strand covers the gap), so a
-tracer with momentum goes straight through a crossing as a "+" and never has to decide
-which strand is which. Points near the traced path are consumed; a strand reaching a
-region that an earlier pass consumed coasts straight across it. Heights are filled in
-afterwards, and at each crossing the strand whose flanks sit lower is the under strand:
-its hidden heights are interpolated instead of read off the over strand's top.
+Seen from above, a crossing is an X in the rope's footprint (the over strand covers the
+under strand's gap). So the ordering works in the table plane: find every X (where the
+footprint is wide in every direction), cut it out, and what is left are clean strands,
+each easy to order on its own. At each X the strand ends are paired up again (two
+strands that cross alternate around it), and the strands are chained from a tip.
+Heights come last: across each X, the pair whose line runs over the lower ground is the
+under strand, and its hidden heights are interpolated rather than read off the top.
 """
 
 from __future__ import annotations
@@ -16,16 +16,23 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter1d
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from recorder.exceptions import KnotlogError
 
 Array = NDArray[np.float64]
+Index = NDArray[np.intp]
+_End = tuple[int, int]  # (strand, 0 for its start / 1 for its end)
+
+_STEP_M = 0.005  # spacing of the internal polylines: a crossing spans only ~3 cm
+_CELL_M = 0.003  # the footprint is flattened to one point per cell this size
+_LINK_M = 0.006  # footprint points this close are neighbours (4 mm voxels, any angle)
+_UNPAIRED = 1.2  # radians: leaving an end unpaired beats pairing it round a sharp bend
 
 
-class RopeNotFound(KnotlogError):
+class RopeNotFound(KnotlogError):  # noqa: N818 - the name callers catch
     """The cloud holds nothing that looks like a rope; the message says why."""
 
 
@@ -33,7 +40,7 @@ class RopeNotFound(KnotlogError):
 class RopeEstimate:
     """Ordered points along the rope (one end to the other), z on its visible top surface."""
 
-    skeleton_in_world: Array  # (K, 3)
+    skeleton_in_world: Array  # (K, 3), ~1 cm apart
     length_m: float
 
     def __post_init__(self) -> None:
@@ -72,131 +79,11 @@ class RopeEstimate:
         a, b = self.skeleton_in_world[:-1], self.skeleton_in_world[1:]
         ab = b - a
         t = np.clip(np.sum((np.asarray(point) - a) * ab, axis=1) / np.sum(ab * ab, axis=1), 0, 1)
-        dist = np.linalg.norm(a + t[:, None] * ab - point, axis=1)
-        i = int(np.argmin(dist))
-        total = self._arc[-1]
-        return float((self._arc[i] + t[i] * (self._arc[i + 1] - self._arc[i])) / total)
+        i = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - point, axis=1)))
+        return float((self._arc[i] + t[i] * (self._arc[i + 1] - self._arc[i])) / self._arc[-1])
 
     def reversed(self) -> RopeEstimate:
         return RopeEstimate(self.skeleton_in_world[::-1].copy(), self.length_m)
-
-
-_TURNS = np.radians(np.arange(-45.0, 45.1, 5.0))  # candidate headings per step
-_REACH = np.arange(1, 6) * 0.004  # sample points along a candidate ray
-
-
-def _unit(angle: float) -> Array:
-    return np.array([np.cos(angle), np.sin(angle)])
-
-
-def _wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2 * np.pi) - np.pi)
-
-
-@dataclass(frozen=True)
-class _Tracer:
-    """Walks the footprint in the table plane; see the module docstring.
-
-    Each step picks the heading whose 2 cm ray stays longest on the rope, preferring
-    points not yet consumed and, on a tie, going straight. Through a crossing the
-    straight ray and the ray along the other strand are both fully on the rope, so the
-    tie-break keeps the trace on its own strand.
-    """
-
-    tree: cKDTree  # over xy
-    xy: Array
-    step: float
-    radius: float
-    max_gap: float
-    hit: float = 0.0035  # a ray sample is on the rope if a point is this close
-    used_weight: float = 0.4
-
-    @property
-    def consume(self) -> float:
-        return self.radius + 0.003
-
-    def walk(self, start: Array, heading: Array, used: NDArray[np.bool_]) -> list[Array]:
-        """Centres from `start` (exclusive) to where our strand ends."""
-        p = start
-        angle = float(np.arctan2(heading[1], heading[0]))
-        turn_rate = 0.0  # radians per step, so the prediction follows a bend
-        path: list[Array] = []
-        retrace = 0
-        for _ in range(10_000):
-            predicted = angle + turn_rate
-            found = self._ray_step(p, predicted, used)
-            if found is None:
-                found = self._jump(p, predicted, used), True
-                if found[0] is None:
-                    break
-            q, fresh = found
-            assert q is not None
-            # Only consumed rope ahead for a while: we are retracing an earlier pass.
-            retrace = 0 if fresh else retrace + 1
-            if retrace * self.step > 0.04:
-                break
-            move = q - p
-            new_angle = float(np.arctan2(move[1], move[0]))
-            turn = _wrap(new_angle - angle) * self.step / max(float(np.hypot(*move)), self.step)
-            turn_rate = float(np.clip(0.5 * turn_rate + 0.5 * turn, -0.4, 0.4))
-            angle = new_angle
-            self._consume(p, q, used)
-            path.append(q)
-            p = q
-        return path[: len(path) - retrace]
-
-    def _ray_step(
-        self, p: Array, predicted: float, used: NDArray[np.bool_]
-    ) -> tuple[Array, bool] | None:
-        near = np.asarray(self.tree.query_ball_point(p, _REACH[-1] + self.hit), dtype=np.intp)
-        if len(near) == 0:
-            return None
-        rel = self.xy[near] - p
-        weight = np.where(used[near], self.used_weight, 1.0)
-        angles = predicted + _TURNS
-        dirs = np.column_stack([np.cos(angles), np.sin(angles)])
-        samples = _REACH[None, :, None] * dirs[:, None, :]  # (turns, reach, 2)
-        d2 = np.sum((samples[:, :, None, :] - rel[None, None]) ** 2, axis=-1)
-        on = np.max(np.where(d2 < self.hit**2, weight, 0.0), axis=-1)  # (turns, reach)
-        on *= np.cumprod(on > 0, axis=1)  # a ray counts only until it first leaves the rope
-        score = on.sum(axis=1) - 0.1 * np.abs(_TURNS) / np.radians(10.0)
-        best = int(np.argmax(score))
-        if on[best, 1] == 0:
-            return None  # no rope a step ahead in any direction
-        heading = angles[best]
-        q = p + self.step * _unit(heading)
-        return self._recentre(q, heading, used), bool(np.any(on[best] == 1.0))
-
-    def _recentre(self, q: Array, heading: float, used: NDArray[np.bool_]) -> Array:
-        """Nudge the step onto the middle of the free footprint (at most 2 mm)."""
-        near = np.asarray(self.tree.query_ball_point(q, self.radius + 0.001), dtype=np.intp)
-        near = near[~used[near]]
-        if len(near) < 3:
-            return q
-        normal = _unit(heading + np.pi / 2)
-        shift = float(np.median((self.xy[near] - q) @ normal))
-        return q + normal * float(np.clip(shift, -0.002, 0.002))
-
-    def _jump(self, p: Array, predicted: float, used: NDArray[np.bool_]) -> Array | None:
-        """A gap (dropout or occlusion) ends the footprint: look further straight ahead."""
-        for turn in np.radians([0.0, 10.0, -10.0]):
-            for dist in np.arange(1.5 * self.step, self.max_gap + 1e-9, self.step / 2):
-                c = p + dist * _unit(predicted + turn)
-                near = np.asarray(self.tree.query_ball_point(c, self.radius), dtype=np.intp)
-                free = near[~used[near]]
-                if len(free) >= 3:
-                    return np.asarray(self.xy[free].mean(axis=0))
-        return None
-
-    def _consume(self, a: Array, b: Array, used: NDArray[np.bool_]) -> None:
-        mid, half = (a + b) / 2, float(np.linalg.norm(b - a)) / 2
-        near = np.asarray(self.tree.query_ball_point(mid, self.consume + half), dtype=np.intp)
-        if len(near) == 0:
-            return
-        ab = b - a
-        t = np.clip((self.xy[near] - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-        dist = np.linalg.norm(self.xy[near] - (a + t[:, None] * ab), axis=1)
-        used[near[dist <= self.consume]] = True
 
 
 def estimate_rope(
@@ -216,67 +103,315 @@ def estimate_rope(
     """
     pts = np.asarray(points_in_world, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] <= max_height_m)]
-    if len(pts) < min_points:
-        raise RopeNotFound(f"only {len(pts)} points below {max_height_m} m (need {min_points})")
-    pts = _largest_cluster(pts, link_m=0.03)
-    xy = pts[:, :2]
-    extent = float(np.linalg.norm(np.ptp(xy, axis=0)))
+    if len(pts) >= min_points:
+        pts = _largest_cluster(pts, rope_radius_m)
+    extent = float(np.linalg.norm(np.ptp(pts[:, :2], axis=0))) if len(pts) else 0.0
     if len(pts) < min_points or extent < min_length_m:
-        raise RopeNotFound(f"largest cluster is {len(pts)} points, {extent:.3f} m across")
-
-    tree = cKDTree(xy)
-    tracer = _Tracer(tree=tree, xy=xy, step=0.008, radius=rope_radius_m, max_gap=0.03)
-    best: Array | None = None
-    best_cover = -1.0
-    start = xy[np.argmax(np.linalg.norm(xy - xy.mean(axis=0), axis=1))]
-    for _ in range(3):  # a rope start from an extreme point is nearly always an end
-        path = _trace_both_ways(tracer, start)
-        cover = _coverage(path, xy, tracer.consume)
-        if cover > best_cover:
-            best, best_cover = path, cover
-        if cover > 0.97:
-            break
-        start = xy[np.argmax(np.linalg.norm(xy - start, axis=1))]
-    assert best is not None
-    path = _extend_ends(gaussian_filter1d(best, 1.0, axis=0, mode="nearest"), xy, rope_radius_m)
+        raise RopeNotFound(
+            f"largest cluster below {max_height_m} m has {len(pts)} points, {extent:.3f} m"
+            f" across (need {min_points} points, {min_length_m} m)"
+        )
+    flat = _flatten(pts, _CELL_M)
+    path, hidden = _order(flat, rope_radius_m)
+    path, hidden = _extend_ends(path, hidden, flat[:, :2], rope_radius_m)
     if _arc_length(path) < min_length_m:
         raise RopeNotFound(f"traced only {_arc_length(path):.3f} m of rope")
-    # Refine on a fine resampling (crossing zones are only ~2 cm long), then thin out.
-    fine = _unbounce(_resample(path, 0.005), rope_radius_m + 0.004)
-    zone = _zone_runs(fine, rope_radius_m + 0.004)
-    fine = _recentre(fine, xy, tree, rope_radius_m, zone)
-    skeleton = _resample(np.column_stack([fine, _heights(fine, pts, tree, zone)]), spacing_m)
+    skeleton = _resample(np.column_stack([path, _heights(path, hidden, pts)]), spacing_m)
     if tuple(skeleton[-1, :2]) < tuple(skeleton[0, :2]):
         skeleton = skeleton[::-1]
     return RopeEstimate(skeleton, _arc_length(skeleton))
 
 
-def _largest_cluster(pts: Array, link_m: float) -> Array:
-    """Drop specks: keep the cluster (points linked within `link_m` in xy) with most points."""
-    pairs = cKDTree(pts[:, :2]).sparse_distance_matrix(
-        cKDTree(pts[:, :2]), link_m, output_type="coo_matrix"
+# --- ordering ----------------------------------------------------------------------------
+
+
+def _order(flat: Array, radius: float) -> tuple[Array, NDArray[np.bool_]]:
+    """Centreline in the table plane from one end to the other, ~5 mm apart, and which
+    of its points are hidden (where it passes under another strand)."""
+    xy = flat[:, :2]
+    junction = _junctions(xy, radius)
+    strands, meets = _strands(xy, junction)
+    if not strands:
+        raise RopeNotFound("the rope's footprint is all crossings")
+    partner: dict[_End, _End] = {}
+    under: set[frozenset[_End]] = set()
+    for j in sorted(set(meets.values())):
+        ends = [e for e, m in meets.items() if m == j]
+        # A strand lying on another reaches well above a single strand's top.
+        pairs = _pair_at(ends, strands, bool(np.max(flat[junction == j, 2]) > 3 * radius))
+        partner.update(pairs)
+        links = {frozenset(p) for p in pairs.items()}
+        if len(links) == 2 and len(ends) == 4:
+            lower = _under(list(links), strands, flat[(junction == j) & (flat[:, 2] > 3 * radius)])
+            if lower is not None:
+                under.add(lower)
+    # Ends meeting no crossing are tips, or face each other across a dropout.
+    loose = [(s, k) for s in range(len(strands)) for k in (0, 1) if (s, k) not in partner]
+    if len(loose) > 1:
+        group = _components(np.array([_end_point(e, strands) for e in loose]), 0.03)
+        for g in sorted(set(group.tolist())):
+            members = [e for e, h in zip(loose, group, strict=True) if h == g]
+            partner.update(_pair_straight(members, strands))
+    return _chain(strands, partner, under)
+
+
+def _junctions(xy: Array, radius: float) -> NDArray[np.int64]:
+    """Label (>= 0) of the crossing each footprint point lies in, -1 if none.
+
+    Within 1.2 cm a single strand is a band, narrow across; at an X the spread across
+    is much larger. Cores are grown by 1.2 cm, so that the arms leaving a crossing, which
+    touch near its centre, come apart."""
+    tree = cKDTree(xy)
+    adj = tree.sparse_distance_matrix(tree, 0.012, output_type="coo_matrix").tocsr()
+    adj.data[:] = 1.0
+    adj.setdiag(1.0)
+    n = np.asarray(adj.sum(axis=1)).ravel()
+    mx, my = adj @ xy[:, 0] / n, adj @ xy[:, 1] / n
+    sxx, syy = adj @ xy[:, 0] ** 2 / n - mx**2, adj @ xy[:, 1] ** 2 / n - my**2
+    sxy = adj @ (xy[:, 0] * xy[:, 1]) / n - mx * my
+    half = (sxx + syy) / 2
+    minor = half - np.sqrt(np.maximum(half**2 - (sxx * syy - sxy**2), 0.0))
+    core = np.flatnonzero(minor > (0.96 * radius) ** 2)
+    label = np.full(len(xy), -1, dtype=np.int64)
+    if len(core):
+        grown = np.unique(np.concatenate(tree.query_ball_point(xy[core], 0.012)).astype(np.intp))
+        # Link generously: the under strand can peek out between the over strand and
+        # its parallax shadow, and that still belongs to the same crossing.
+        label[grown] = _components(xy[grown], 0.01)
+    return label
+
+
+def _strands(xy: Array, junction: NDArray[np.int64]) -> tuple[list[Array], dict[_End, int]]:
+    """Centrelines of the strands between crossings, and the crossing each end meets."""
+    free = np.flatnonzero(junction < 0)
+    crossing = np.flatnonzero(junction >= 0)
+    near_crossing = cKDTree(xy[crossing]) if len(crossing) else None
+    strands: list[Array] = []
+    label = _components(xy[free], _LINK_M)
+    for k in range(int(label.max()) + 1 if len(label) else 0):
+        member = xy[free[label == k]]
+        along = _along_band(member)
+        # Centres of 5 mm slices across the band, in order along it.
+        part = np.floor(along / _STEP_M).astype(np.intp)
+        count = np.bincount(part)
+        line = np.column_stack([np.bincount(part, member[:, c]) for c in (0, 1)])
+        line = line[count > 0] / count[count > 0, None]
+        if near_crossing is None:
+            strands.append(line)
+            continue
+        # A band that only skirts a crossing is not cut by it; cut it where it touches.
+        dist, _ = near_crossing.query(line, distance_upper_bound=_LINK_M)
+        touch = np.isfinite(dist)
+        touch[[0, -1]] = False
+        keep = np.flatnonzero(~touch)
+        strands += [line[r] for r in np.split(keep, np.flatnonzero(np.diff(keep) > 1) + 1)]
+    strands = [line for line in strands if _arc_length(line) >= 0.01]  # specks
+    meets: dict[_End, int] = {}
+    if near_crossing is not None and strands:
+        # The crossing nearest an end's last slice (within ~1 cm) is the one it meets.
+        ends = np.array([line[i] for line in strands for i in (0, -1)])
+        dist, idx = near_crossing.query(ends, distance_upper_bound=0.015)
+        for i in np.flatnonzero(np.isfinite(dist)):
+            meets[(int(i) // 2, int(i) % 2)] = int(junction[crossing[idx[i]]])
+    return strands, meets
+
+
+def _along_band(member: Array) -> Array:
+    """Distance along a band (one strand's footprint) from one of its tips."""
+    centred = member - member.mean(axis=0)
+    along = centred @ np.linalg.svd(centred, full_matrices=False)[2][0]
+    if np.ptp(along) > 0.04:  # long enough to bend: measure along the band itself
+        pairs = cKDTree(member).query_pairs(_LINK_M, output_type="ndarray").reshape(-1, 2)
+        w = np.linalg.norm(member[pairs[:, 0]] - member[pairs[:, 1]], axis=1)
+        graph = coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(len(member),) * 2)
+        first = dijkstra(graph, directed=False, indices=int(np.argmin(along)))
+        if np.all(np.isfinite(first)):  # double sweep: the farthest point is a tip
+            along = dijkstra(graph, directed=False, indices=int(np.argmax(first)))
+    # A short band (cut between crossings, often as wide as long) is straight enough.
+    return np.asarray(along - along.min())
+
+
+def _end_point(end: _End, strands: list[Array]) -> Array:
+    return strands[end[0]][-1 if end[1] else 0]
+
+
+def _end_geometry(end: _End, strands: list[Array]) -> tuple[Array, float, float]:
+    """A strand end: position, outward heading (rad) and curvature going outwards (1/m).
+
+    A crossing cuts ~3 cm out of each strand; where a strand bends through it, the
+    curvature says where it comes out. The last two slices are skipped: the cut is
+    oblique to the band, so their centres sit off to one side."""
+    line = strands[end[0]] if end[1] else strands[end[0]][::-1]
+    line = line[:-2] if len(line) >= 8 else line
+    n = len(line)
+
+    def heading(a: int, b: int) -> float:
+        d = line[b] - line[a]
+        return float(np.arctan2(d[1], d[0]))
+
+    if n < 9:  # too short to tell a bend
+        return line[-1], heading(max(n - 5, 0), n - 1) if n > 1 else 0.0, 0.0
+    outer, inner = heading(n - 5, n - 1), heading(n - 9, n - 5)
+    return line[-1], outer, _wrap(outer - inner) / (4 * _STEP_M)
+
+
+def _pair_at(ends: list[_End], strands: list[Array], raised: bool) -> dict[_End, _End]:
+    """Pair the strand ends around one junction.
+
+    Two strands that cross alternate around the crossing (A, B, A, B), so a raised
+    junction with four ends pairs opposite ends, however the strands bend inside it.
+    Two ends only are a bend too tight to pass for a band. Anything else (strands
+    touching side by side, crossings run together) pairs for the least bend."""
+    if len(ends) == 2 and ends[0][0] != ends[1][0]:
+        return {ends[0]: ends[1], ends[1]: ends[0]}
+    if len(ends) == 4 and raised:
+        rel = np.array([_end_point(e, strands) for e in ends])
+        rel -= rel.mean(axis=0)
+        a, b, c, d = (ends[i] for i in np.argsort(np.arctan2(rel[:, 1], rel[:, 0])))
+        if a[0] != c[0] and b[0] != d[0]:
+            return {a: c, c: a, b: d, d: b}
+    return _pair_straight(ends, strands)
+
+
+def _pair_straight(ends: list[_End], strands: list[Array]) -> dict[_End, _End]:
+    """Pair ends for the least total bend (exhaustive search: groups are small)."""
+    geo = [_end_geometry(e, strands) for e in ends]
+    cost: dict[tuple[int, int], float] = {}
+    for a in range(len(ends)):
+        for b in range(a + 1, len(ends)):
+            if ends[a][0] == ends[b][0]:
+                continue  # both ends of one strand: that would close a loop
+            (pa, ha, ka), (pb, hb, kb) = geo[a], geo[b]
+            gap = pb - pa
+            span = float(np.linalg.norm(gap))
+            # Out of a and into b: the turn made, less what the ends' curvatures explain
+            # (b's counts reversed: it was measured going out of b) ...
+            turn = _wrap(hb + np.pi - ha)
+            bend = abs(turn - span * (ka - kb) / 2)
+            if span > 0.005:  # ... and the gap must lie along that arc: at half the turn
+                bend += abs(_wrap(float(np.arctan2(gap[1], gap[0])) - ha - turn / 2))
+            if bend < 2 * _UNPAIRED:
+                cost[(a, b)] = bend
+    best: tuple[float, list[tuple[int, int]]] = (np.inf, [])
+
+    def search(left: list[int], total: float, chosen: list[tuple[int, int]]) -> None:
+        nonlocal best
+        if total >= best[0]:
+            return
+        if not left:
+            best = (total, chosen)
+            return
+        a, rest = left[0], left[1:]
+        search(rest, total + _UNPAIRED, chosen)
+        for b in rest:
+            if (a, b) in cost:
+                search([r for r in rest if r != b], total + cost[(a, b)], [*chosen, (a, b)])
+
+    search(list(range(min(len(ends), 10))), 0.0, [])
+    return {ends[i]: ends[j] for a, b in best[1] for i, j in ((a, b), (b, a))}
+
+
+def _under(
+    links: list[frozenset[_End]], strands: list[Array], raised: Array
+) -> frozenset[_End] | None:
+    """Which of two crossing pairs runs underneath: the raised part of a crossing is the
+    over strand's top, so it lies along the over strand's line and across the other's."""
+    if len(raised) < 5:
+        return None
+    xy = raised[:, :2] - raised[:, :2].mean(axis=0)
+    axis = np.linalg.svd(xy, full_matrices=False)[2][0]
+    along = []
+    for link in links:
+        a, b = (_end_point(e, strands) for e in link)
+        along.append(abs(float((b - a) @ axis)) / max(float(np.linalg.norm(b - a)), 1e-9))
+    if abs(along[0] - along[1]) < 0.2:
+        return None  # no clear call: leave both as seen
+    return links[int(np.argmin(along))]
+
+
+def _bridge(a: _End, b: _End, strands: list[Array]) -> Array:
+    """Points across a junction from end `a` to end `b` (both exclusive), on the cubic
+    that leaves `a` and enters `b` along their headings: strands bend through crossings."""
+    (pa, ha, _), (pb, hb, _) = _end_geometry(a, strands), _end_geometry(b, strands)
+    pa, pb = _end_point(a, strands), _end_point(b, strands)
+    span = float(np.linalg.norm(pb - pa))
+    n = max(int(span / _STEP_M), 1)
+    t = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
+    ta, tb = span * np.array([np.cos(ha), np.sin(ha)]), -span * np.array([np.cos(hb), np.sin(hb)])
+    h00, h10, h01, h11 = (
+        2 * t**3 - 3 * t**2 + 1,
+        t**3 - 2 * t**2 + t,
+        3 * t**2 - 2 * t**3,
+        t**3 - t**2,
     )
-    _, label = connected_components(pairs, directed=False)
+    return np.asarray(h00 * pa + h10 * ta + h01 * pb + h11 * tb)
+
+
+def _chain(
+    strands: list[Array], partner: dict[_End, _End], under: set[frozenset[_End]]
+) -> tuple[Array, NDArray[np.bool_]]:
+    """The longest chain of strands from an unpaired end through the pairings, with the
+    stretches across crossings where it runs underneath flagged."""
+    starts = [(s, k) for s in range(len(strands)) for k in (0, 1) if (s, k) not in partner]
+    best: tuple[float, Array, NDArray[np.bool_]] = (-1.0, np.zeros((0, 2)), np.zeros(0, bool))
+    for start in starts or [(0, 0)]:
+        parts: list[Array] = []
+        flags: list[NDArray[np.bool_]] = []
+        seen: set[int] = set()
+        end: _End | None = start
+        while end is not None and end[0] not in seen:
+            s, side = end
+            seen.add(s)
+            parts.append(strands[s] if side == 0 else strands[s][::-1])
+            flags.append(np.zeros(len(parts[-1]), dtype=bool))
+            end = partner.get((s, 1 - side))
+            if end is not None and end[0] not in seen:
+                parts.append(_bridge((s, 1 - side), end, strands))
+                flags.append(np.full(len(parts[-1]), frozenset({(s, 1 - side), end}) in under))
+        path = np.vstack(parts)
+        if _arc_length(path) > best[0] + 1e-9:
+            best = (_arc_length(path), path, np.concatenate(flags))
+    return best[1], best[2]
+
+
+# --- geometry ----------------------------------------------------------------------------
+
+
+def _largest_cluster(pts: Array, radius: float) -> Array:
+    """The biggest cluster (linked within 3 cm in xy), after dropping lone specks."""
+    tree = cKDTree(pts[:, :2])
+    pts = pts[tree.query_ball_point(pts[:, :2], 2 * radius, return_length=True) >= 4]
+    if len(pts) == 0:
+        return pts
+    # Link coarse cells rather than points: far fewer pairs to look at.
+    cells, member = np.unique(np.floor(pts[:, :2] / 0.01), axis=0, return_inverse=True)
+    label = _components(cells * 0.01, 0.031)[member.ravel()]
     return pts[label == np.argmax(np.bincount(label))]
 
 
-def _trace_both_ways(tracer: _Tracer, start: Array) -> Array:
-    """Trace from a point both ways; the (x, y) path from one end to the other."""
-    xy = tracer.xy
-    centre = xy[tracer.tree.query_ball_point(start, 1.5 * tracer.radius)].mean(axis=0)
-    # Heading: principal direction of the footprint over a few rope widths.
-    local = xy[tracer.tree.query_ball_point(centre, 0.03)]
-    _, _, vt = np.linalg.svd(local - local.mean(axis=0), full_matrices=False)
-    used = np.zeros(len(xy), dtype=bool)
-    ahead = tracer.walk(centre, vt[0], used)
-    behind = tracer.walk(centre, -vt[0], used)
-    return np.array([*behind[::-1], centre, *ahead])
+def _components(xy: Array, link: float) -> NDArray[np.int64]:
+    pairs = cKDTree(xy).query_pairs(link, output_type="ndarray").reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(xy),) * 2)
+    return np.asarray(connected_components(graph, directed=False)[1], dtype=np.int64)
 
 
-def _coverage(path: Array, xy: Array, radius: float) -> float:
-    """Fraction of the points within `radius` of the path."""
-    dist, _ = cKDTree(_resample(path, radius / 2)).query(xy, distance_upper_bound=radius)
-    return float(np.mean(np.isfinite(dist)))
+def _flatten(pts: Array, cell: float) -> Array:
+    """One point per occupied `cell` of the table plane: (x, y) centroid and top height.
+
+    Seen from above, a tube's sides stack several voxels along its edges; even density
+    keeps slice centres and spreads honest."""
+    key = np.floor(pts[:, :2] / cell).astype(np.int64)
+    _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    sums = np.zeros((len(count), 2))
+    np.add.at(sums, inverse, pts[:, :2])
+    top = np.full(len(count), -np.inf)
+    np.maximum.at(top, inverse, pts[:, 2])
+    return np.column_stack([sums / count[:, None], top])
+
+
+def _wrap(angle: float) -> float:
+    return float((angle + np.pi) % (2 * np.pi) - np.pi)
 
 
 def _arc_length(path: Array) -> float:
@@ -290,130 +425,36 @@ def _resample(path: Array, spacing: float) -> Array:
     return np.column_stack([np.interp(t, s, path[:, k]) for k in range(path.shape[1])])
 
 
-def _extend_ends(path: Array, xy: Array, radius: float) -> Array:
-    """The tracer stops a little short of each tip; reach out to the last points."""
-    out = [path]
+def _extend_ends(
+    path: Array, hidden: NDArray[np.bool_], xy: Array, radius: float
+) -> tuple[Array, NDArray[np.bool_]]:
+    """Redo the last centimetre at each end along the rope's heading, out to the tip:
+    the end slices of a band are short of it and lean with the end cap."""
+    if len(path) > 12:
+        path, hidden = path[2:-2], hidden[2:-2]
+    out, flags = [path], [hidden]
     for end in (0, 1):
         p = path[-1] if end else path[0]
-        q = path[max(len(path) - 3, 0)] if end else path[min(2, len(path) - 1)]
-        u = p - q
+        u = p - (path[max(len(path) - 7, 0)] if end else path[min(6, len(path) - 1)])
         if np.linalg.norm(u) < 1e-9:
             continue
-        u = u / np.linalg.norm(u)
+        u /= np.linalg.norm(u)
         rel = xy - p
         along = rel @ u
-        beside = np.abs(rel @ np.array([-u[1], u[0]]))
-        mask = (along > 0) & (along < 0.02) & (beside < radius)
+        mask = (along > 0) & (along < 0.03) & (np.abs(rel @ np.array([-u[1], u[0]])) < radius)
         if np.any(mask):
-            tip = p + float(along[mask].max()) * u
-            out.insert(2 * end, tip[None])
-    return np.vstack(out)
+            out.insert(2 * end, (p + float(along[mask].max()) * u)[None])
+            flags.insert(2 * end, np.zeros(1, dtype=bool))
+    return np.vstack(out), np.concatenate(flags)
 
 
-Runs = list[tuple[NDArray[np.intp], NDArray[np.intp]]]
-
-
-def _zone_runs(fine: Array, near_m: float) -> Runs:
-    """Crossing zones: stretches within `near_m` (xy) of a part of the rope >= 4 cm away
-    along it, each paired with the indices of the stretch it overlaps."""
-    a, ab = fine[:-1], np.diff(fine, axis=0)
-    rel = fine[:, None, :] - a[None]
-    t = np.clip(np.sum(rel * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=1), 1e-12), 0, 1)
-    dist = np.linalg.norm(rel - t[..., None] * ab, axis=2)
-    spacing = _arc_length(fine) / (len(fine) - 1)
-    gap = np.abs(np.arange(len(fine))[:, None] - (np.arange(len(ab)) + 0.5)[None]) * spacing
-    dist[gap < 0.04] = np.inf
-    nearest = np.argmin(dist, axis=1)
-    inside = np.flatnonzero(dist[np.arange(len(fine)), nearest] < near_m)
-    if len(inside) == 0:
-        return []
-    runs = np.split(inside, np.flatnonzero(np.diff(inside) > 1) + 1)
-    return [(run, np.unique(np.concatenate([nearest[run], nearest[run] + 1]))) for run in runs]
-
-
-def _unbounce(fine: Array, near_m: float) -> Array:
-    """Undo a trace that bounced off a crossing instead of going through it.
-
-    If the trace turned onto the other strand at a crossing, it comes back along the
-    loop the wrong way round and bounces again at the same crossing. Reversing the part
-    between the two visits (a 2-opt move) turns both bounces into straight passes; do so
-    when it straightens the path there by a clear margin.
-    """
-    arm = 4  # samples (2 cm) of approach either side of a zone
-    for _ in range(8):
-        runs = _zone_runs(fine, near_m)
-        for run, partner in runs:
-            later = [r for r, _ in runs if r.min() > run.max() and np.isin(r, partner).any()]
-            if not later:
-                continue
-            lo1, hi1, lo2, hi2 = (
-                int(run.min()),
-                int(run.max()),
-                int(later[0].min()),
-                int(later[0].max()),
-            )
-            if lo1 - arm < 0 or hi2 + arm >= len(fine):
-                continue
-            into1, out1 = fine[lo1] - fine[lo1 - arm], fine[hi1 + arm] - fine[hi1]
-            into2, out2 = fine[lo2] - fine[lo2 - arm], fine[hi2 + arm] - fine[hi2]
-            bent = _angle(into1, out1) + _angle(into2, out2)
-            straightened = _angle(into1, -into2) + _angle(-out1, out2)
-            if straightened < bent - np.radians(40):
-                m1, m2 = (lo1 + hi1 + 1) // 2, (lo2 + hi2 + 1) // 2
-                fine = _resample(np.vstack([fine[:m1], fine[m1:m2][::-1], fine[m2:]]), 0.005)
-                break
-        else:
-            return fine
-    return fine
-
-
-def _angle(u: Array, v: Array) -> float:
-    cos = float(u @ v) / max(float(np.linalg.norm(u) * np.linalg.norm(v)), 1e-12)
-    return float(np.arccos(np.clip(cos, -1.0, 1.0)))
-
-
-def _recentre(fine: Array, xy: Array, tree: cKDTree, radius: float, zone: Runs) -> Array:
-    """Pull the trace onto the middle of the footprint; across a crossing, where the other
-    strand's points would pull it sideways, draw it straight between the two sides."""
-    out = fine.copy()
-    tangent = np.gradient(fine, axis=0)
-    normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    for _ in range(2):
-        for i, near in enumerate(tree.query_ball_point(out, radius + 0.001)):
-            if near:
-                out[i] += normal[i] * float(np.mean((xy[near] - out[i]) @ normal[i]))
-    idx = np.arange(len(fine))
-    for run, _ in zone:
-        lo, hi = int(run.min()) - 1, int(run.max()) + 1
-        if lo < 0 or hi >= len(fine) or (hi - lo) * 0.005 > 0.04:
-            continue  # at a rope end, or too long to be straight: keep the trace
-        for k in range(2):
-            out[lo:hi, k] = np.interp(idx[lo:hi], [lo, hi], out[[lo, hi], k])
-    return out
-
-
-def _heights(fine: Array, pts: Array, tree: cKDTree, zone: Runs) -> Array:
-    """Visible top height along the skeleton; hidden under-strand stretches interpolated."""
-    z = np.full(len(fine), np.nan)
-    for i, near in enumerate(tree.query_ball_point(fine, 0.004)):
-        if near:
+def _heights(path: Array, hidden: NDArray[np.bool_], pts: Array) -> Array:
+    """Visible top height along the path; where it runs underneath, interpolated."""
+    z = np.full(len(path), np.nan)
+    for i, near in enumerate(cKDTree(pts[:, :2]).query_ball_point(path, 0.004)):
+        if near and not hidden[i]:
             z[i] = float(np.percentile(pts[near, 2], 80))
-    # At a crossing both strands see the over strand's top. The over strand's flanks
-    # are still raised (it drapes over the other); the under strand's are not.
-    hidden = [run for run, partner in zone if _flank(z, run) + 0.002 < _flank(z, partner)]
-    for run in hidden:
-        z[run] = np.nan
-    ok = np.isfinite(z)
-    if not np.any(ok):
-        return np.zeros(len(fine))
-    idx = np.arange(len(z))
-    return np.interp(idx, idx[ok], z[ok])
-
-
-def _flank(z: Array, run: NDArray[np.intp]) -> float:
-    """Mean height 1-2 cm either side of a stretch (5 mm samples)."""
-    lo, hi = int(run.min()), int(run.max())
-    idx = [i for i in (lo - 4, lo - 3, lo - 2, hi + 2, hi + 3, hi + 4) if 0 <= i < len(z)]
-    vals = z[idx][np.isfinite(z[idx])]
-    return float(vals.mean()) if len(vals) else float("nan")
+    ok = np.flatnonzero(np.isfinite(z))
+    if len(ok) == 0:
+        return np.zeros(len(path))
+    return np.interp(np.arange(len(z)), ok, z[ok])

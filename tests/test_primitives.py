@@ -13,7 +13,7 @@ import pytest
 from recorder import camera as cam
 from recorder.episode import _Eyes, iter_episodes, run_episode
 from recorder.executor import execute
-from recorder.primitives import NAMES, REGISTRY, Variation
+from recorder.primitives import NAMES, REGISTRY, RopeState, Variation
 from recorder.records import LABEL_FAILURE, EpisodeSettings, StepResult
 from recorder.topology import analyse
 from recorder.trajectory import StepPlan
@@ -54,11 +54,11 @@ def test_a_grasp_aimed_five_centimetres_beside_the_rope_is_a_missed_grasp() -> N
         scene, _ = eyes.look(world, images=False)
         beside = Variation((0.0, 0.05), (0.0, 0.0), 1.0, 1.0, 0.0)  # rope lies along x
         rng = np.random.default_rng(0)
-        trace = execute(world, StepPlan("straighten", straighten.plan(scene, beside, rng)))
-        before = analyse(rope.link_positions())
-        outcome = straighten.judge(
-            before, analyse(rope.link_positions()), rope.link_positions(), trace
-        )
+        before = RopeState(rope.link_positions(), analyse(rope.link_positions()))
+        plan = straighten.plan(scene, beside, rng)
+        trace = execute(world, StepPlan("straighten", plan.trajectories))
+        after = RopeState(rope.link_positions(), analyse(rope.link_positions()))
+        outcome = straighten.judge(before, after, plan, trace)
     assert (outcome.success, outcome.reason) == (False, "missed_grasp")
 
 

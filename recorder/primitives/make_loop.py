@@ -21,6 +21,9 @@ from recorder.primitives.frames import unit, xyz
 PIN_FRACTION = 0.25
 START_FRACTION = 0.30  # the loop begins here, just past the pin
 RADIUS_M = 0.05
+LIFT_S = 1.4  # hanging the free rope up above the loop's start
+PAUSE_S = 0.4  # letting it stop swinging before it is laid (else the loop collapses)
+LAY_S = 0.4  # per laid waypoint
 
 
 class MakeLoop(Primitive):
@@ -44,18 +47,21 @@ class MakeLoop(Primitive):
         # Hang the free rope above the loop's start, then lay it down: three quarters of a
         # turn, across the standing part and straight out, descending as fast as rope is laid.
         free = (0.985 - START_FRACTION) * rope.length_m
-        hang = free * variation.height_scale
-        right.move(xyz(s0[:2], hang), 1.0, jitter=False)
+        # Hanging much higher than the free rope would lift the pinned part off the table.
+        hang = free * (1.0 + 0.5 * (variation.height_scale - 1.0))
+        right.move(xyz(s0[:2], hang), LIFT_S, jitter=False)
+        if PAUSE_S > 0:
+            right.move(xyz(s0[:2], hang), PAUSE_S, jitter=False)
         laid = 0.0
         for theta in np.linspace(np.pi / 4, 3 * np.pi / 2, 6):
             xy = centre + r * (np.sin(theta) * u - np.cos(theta) * v)
             laid = r * theta
-            right.move(xyz(xy, max(hang - laid, 0.03)), 0.3)
+            right.move(xyz(xy, max(hang - laid, 0.03)), LAY_S)
         cross = s0[:2] - r * u
         laid += r
-        right.move(xyz(cross, hang - laid), 0.3)
+        right.move(xyz(cross, hang - laid), LAY_S)
         tail = free - laid - 0.02
-        right.move(xyz(cross - 0.5 * tail * v, 0.5 * (hang - laid)), 0.3)
+        right.move(xyz(cross - 0.5 * tail * v, 0.5 * (hang - laid)), LAY_S)
         right.move(xyz(cross - tail * v, GRASP_HEIGHT_M), 0.4)
         right.release(lift_m=0.1)
 

@@ -16,7 +16,9 @@ from recorder.primitives.base import (
 )
 from recorder.primitives.frames import end_to_end_m, unit, xyz
 
-STAGING_XY = np.array([0.40, -0.02])  # where the working end is laid, room for the loop
+STAGING_XY = np.array([0.40, -0.02])  # the working end is laid towards here, room for the loop
+REACH = 0.85  # of the rope's length, from the standing end: the rope ends up nearly straight
+BOUNDS_M = np.array([0.45, 0.32])  # and the end stays well inside the camera's view
 GOAL_TOLERANCE_M = 0.06
 
 
@@ -28,9 +30,12 @@ class Straighten(Primitive):
     def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
         a, b = rope.point_at(0.0), rope.point_at(0.985)
-        out = STAGING_XY - a[:2]
-        reach = min(0.82 * rope.length_m, float(np.linalg.norm(out)))
-        goal = a[:2] + reach * unit(out)
+        out = unit(STAGING_XY - a[:2])
+        reach = REACH * rope.length_m
+        with np.errstate(divide="ignore"):
+            room = np.where(out > 0, BOUNDS_M - a[:2], -BOUNDS_M - a[:2]) / out
+        reach = max(min(reach, float(np.min(np.abs(room)))), 0.0)
+        goal = a[:2] + reach * out
         target = goal + np.asarray(variation.target_offset_m)
         carry = 0.03 * variation.height_scale
         m = Motion("right", variation, rng)

@@ -1,0 +1,1 @@
+"""The episode index: MCAP episode files scanned into DuckDB tables (`knotlog index`)."""

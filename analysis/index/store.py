@@ -1,0 +1,165 @@
+"""The index database, opened for writing: its schema, what it already holds, and
+batched transactions of whole files.
+
+A batch holds complete files only (a file that failed to scan contributes an
+`index_errors` row and nothing else), and is written in one transaction: every file's
+rows are in the index entirely or not at all. Rows go in through Arrow
+(`INSERT INTO t SELECT * FROM <arrow table>`), never row by row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import duckdb
+import pyarrow as pa
+
+from analysis.index import tables, views
+from recorder.exceptions import KnotlogError
+
+
+@dataclass(frozen=True)
+class Known:
+    """A file the index already holds, as episode rows or as an error row."""
+
+    episode_id: int | None  # None: an index_errors row
+    size_bytes: int
+    mtime_ns: int
+    content_hash: str | None
+    clouds: bool
+
+
+@dataclass
+class Batch:
+    rows: dict[str, list[pa.Table]] = field(default_factory=dict)
+    errors: list[tuple[str, str, str, int, int, str | None]] = field(default_factory=list)
+    replaced_ids: list[int] = field(default_factory=list)  # episodes whose rows go first
+    replaced_paths: list[str] = field(default_factory=list)  # error rows that go first
+    mtimes: list[tuple[str, int]] = field(default_factory=list)  # unchanged content, new mtime
+    n_rows: int = 0
+
+    def add(self, rows: dict[str, pa.Table]) -> None:
+        for name, table in rows.items():
+            self.rows.setdefault(name, []).append(table)
+            self.n_rows += table.num_rows
+
+    def __len__(self) -> int:
+        return sum(len(t) for t in self.rows.get(tables.EPISODES.name, [])) + len(self.errors)
+
+
+def open_for_writing(path: Path) -> duckdb.DuckDBPyConnection:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        con = duckdb.connect(str(path))
+    except duckdb.IOException as e:
+        if "lock" in str(e).lower():
+            raise KnotlogError(
+                f"the index {path} is in use by another process; try again when it finishes"
+            ) from e
+        raise KnotlogError(f"cannot open the index {path}: {_one_line(e)}") from e
+    except (duckdb.Error, OSError) as e:
+        raise KnotlogError(f"cannot open the index {path}: {_one_line(e)}") from e
+    con.execute("BEGIN")
+    for table in tables.ALL_TABLES:
+        con.execute(table.ddl())
+    for statement in views.create_statements():
+        con.execute(statement)
+    con.execute("COMMIT")
+    return con
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())
+
+
+def known_files(con: duckdb.DuckDBPyConnection) -> dict[str, Known]:
+    known: dict[str, Known] = {}
+    query = "SELECT path, size_bytes, mtime_ns, content_hash FROM index_errors"
+    for path, size, mtime, digest in con.execute(query).fetchall():
+        known[path] = Known(None, size, mtime, digest, False)
+    query = "SELECT path, episode_id, size_bytes, mtime_ns, content_hash, clouds FROM episodes"
+    for path, episode_id, size, mtime, digest, clouds in con.execute(query).fetchall():
+        known[path] = Known(episode_id, size, mtime, digest, clouds)
+    return known
+
+
+def next_episode_id(con: duckdb.DuckDBPyConnection) -> int:
+    row = con.execute("SELECT coalesce(max(episode_id), 0) + 1 FROM episodes").fetchone()
+    return int(row[0]) if row else 1
+
+
+def write(con: duckdb.DuckDBPyConnection, batch: Batch) -> None:
+    """The batch, in one transaction."""
+    con.execute("BEGIN")
+    try:
+        _delete(con, batch.replaced_ids, batch.replaced_paths)
+        for table in tables.EPISODE_TABLES:
+            parts = batch.rows.get(table.name)
+            if parts:
+                _insert(con, table.name, pa.concat_tables(parts))
+        if batch.errors:
+            _insert(con, tables.INDEX_ERRORS.name, _error_table(batch.errors))
+        if batch.mtimes:
+            paths, mtimes = zip(*batch.mtimes, strict=True)
+            changes = pa.table({"path": list(paths), "mtime_ns": pa.array(mtimes, pa.int64())})
+            con.register("mtime_changes", changes)
+            for name in (tables.EPISODES.name, tables.INDEX_ERRORS.name):
+                con.execute(
+                    f"UPDATE {name} SET mtime_ns = c.mtime_ns FROM mtime_changes c "
+                    f"WHERE {name}.path = c.path"
+                )
+            con.unregister("mtime_changes")
+        con.execute("COMMIT")
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+
+
+def remove(con: duckdb.DuckDBPyConnection, episode_ids: list[int], paths: list[str]) -> None:
+    """Rows of deleted files, in one transaction."""
+    con.execute("BEGIN")
+    try:
+        _delete(con, episode_ids, paths)
+        con.execute("COMMIT")
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+
+
+def _delete(con: duckdb.DuckDBPyConnection, episode_ids: list[int], paths: list[str]) -> None:
+    if episode_ids:
+        con.register("gone_ids", pa.table({"episode_id": pa.array(episode_ids, pa.int64())}))
+        for table in tables.EPISODE_TABLES:
+            con.execute(
+                f"DELETE FROM {table.name} WHERE episode_id IN (SELECT episode_id FROM gone_ids)"
+            )
+        con.unregister("gone_ids")
+    if paths:
+        con.register("gone_paths", pa.table({"path": pa.array(paths, pa.string())}))
+        con.execute("DELETE FROM index_errors WHERE path IN (SELECT path FROM gone_paths)")
+        con.unregister("gone_paths")
+
+
+def _insert(con: duckdb.DuckDBPyConnection, name: str, table: pa.Table) -> None:
+    con.register("incoming", table)
+    try:
+        con.execute(f"INSERT INTO {name} SELECT * FROM incoming")
+    finally:
+        con.unregister("incoming")
+
+
+def _error_table(errors: list[tuple[str, str, str, int, int, str | None]]) -> pa.Table:
+    columns = list(zip(*errors, strict=True))
+    schema = tables.INDEX_ERRORS.schema
+    return pa.Table.from_arrays(
+        [pa.array(c, type=f.type) for c, f in zip(columns, schema, strict=True)], schema=schema
+    )
+
+
+def counts(con: duckdb.DuckDBPyConnection) -> dict[str, int]:
+    out = {}
+    for table in tables.ALL_TABLES:
+        row = con.execute(f"SELECT count(*) FROM {table.name}").fetchone()
+        out[table.name] = int(row[0]) if row else 0
+    return out

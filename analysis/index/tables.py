@@ -1,0 +1,134 @@
+"""The index's tables: their DuckDB definitions and the Arrow schemas rows are built in.
+
+Every table but `index_errors` is keyed by `episode_id`, a number the indexer gives each
+episode file (kept when the file is re-indexed). Arrow schemas list the columns in table
+order, so `INSERT INTO t SELECT * FROM arrow_table` needs no column list.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pyarrow as pa
+
+
+@dataclass(frozen=True)
+class Table:
+    name: str
+    schema: pa.Schema
+    sql_types: tuple[str, ...]  # DuckDB type of each column, in schema order
+
+    def ddl(self) -> str:
+        columns = ", ".join(
+            f"{field.name} {sql}" for field, sql in zip(self.schema, self.sql_types, strict=True)
+        )
+        return f"CREATE TABLE IF NOT EXISTS {self.name} ({columns})"
+
+    def empty(self) -> pa.Table:
+        return self.schema.empty_table()
+
+
+def _table(name: str, *columns: tuple[str, pa.DataType, str]) -> Table:
+    schema = pa.schema([pa.field(column, kind) for column, kind, _ in columns])
+    return Table(name, schema, tuple(sql for _, _, sql in columns))
+
+
+_ID = ("episode_id", pa.int64(), "BIGINT NOT NULL")
+_STEP = ("step", pa.int32(), "INTEGER NOT NULL")
+
+EPISODES = _table(
+    "episodes",
+    ("episode_id", pa.int64(), "BIGINT NOT NULL"),
+    ("path", pa.string(), "VARCHAR NOT NULL"),
+    ("size_bytes", pa.int64(), "BIGINT NOT NULL"),
+    ("mtime_ns", pa.int64(), "BIGINT NOT NULL"),
+    ("content_hash", pa.string(), "VARCHAR NOT NULL"),
+    ("status", pa.string(), "VARCHAR NOT NULL"),
+    ("seed", pa.int64(), "BIGINT"),
+    ("base_seed", pa.int64(), "BIGINT"),
+    ("episode_index", pa.int32(), "INTEGER"),
+    ("software_version", pa.string(), "VARCHAR"),
+    ("schema_version", pa.int32(), "INTEGER"),
+    ("simulator", pa.string(), "VARCHAR"),
+    ("images", pa.bool_(), "BOOLEAN"),
+    ("n_steps", pa.int32(), "INTEGER NOT NULL"),
+    ("n_messages", pa.int64(), "BIGINT NOT NULL"),
+    ("start_ns", pa.int64(), "BIGINT"),
+    ("end_ns", pa.int64(), "BIGINT"),
+    ("duration_s", pa.float64(), "DOUBLE"),
+    ("knot_tied", pa.bool_(), "BOOLEAN"),
+    ("clouds", pa.bool_(), "BOOLEAN NOT NULL"),
+    ("episode_settings", pa.string(), "VARCHAR"),
+)
+
+STEPS = _table(
+    "steps",
+    _ID,
+    _STEP,
+    ("attempted", pa.string(), "VARCHAR NOT NULL"),
+    ("label", pa.string(), "VARCHAR NOT NULL"),
+    ("reason", pa.string(), "VARCHAR NOT NULL"),
+    ("crossings_before", pa.string(), "VARCHAR NOT NULL"),
+    ("crossings_after", pa.string(), "VARCHAR NOT NULL"),
+    ("overhand", pa.bool_(), "BOOLEAN NOT NULL"),
+    ("start_ns", pa.int64(), "BIGINT NOT NULL"),
+    ("end_ns", pa.int64(), "BIGINT NOT NULL"),
+    ("n_scene_points", pa.int32(), "INTEGER"),
+)
+
+TRAJECTORIES = _table(
+    "trajectories",
+    _ID,
+    _STEP,
+    ("gripper", pa.string(), "VARCHAR NOT NULL"),
+    ("time_ns", pa.int64(), "BIGINT NOT NULL"),
+    *((axis, pa.float64(), "DOUBLE NOT NULL") for axis in ("x", "y", "z", "qx", "qy", "qz", "qw")),
+    ("closed", pa.bool_(), "BOOLEAN"),
+    ("aperture_m", pa.float64(), "DOUBLE"),
+)
+
+CHANNELS = _table(
+    "channels",
+    _ID,
+    ("topic", pa.string(), "VARCHAR NOT NULL"),
+    ("schema_name", pa.string(), "VARCHAR NOT NULL"),
+    ("schema_encoding", pa.string(), "VARCHAR NOT NULL"),
+    ("message_encoding", pa.string(), "VARCHAR NOT NULL"),
+    ("message_count", pa.int64(), "BIGINT NOT NULL"),
+)
+
+POINT = pa.list_(pa.float32(), 3)  # one x, y, z point: DuckDB FLOAT[3]
+CLOUDS = _table(
+    "clouds",
+    _ID,
+    _STEP,
+    ("time_ns", pa.int64(), "BIGINT NOT NULL"),
+    ("n_points", pa.int32(), "INTEGER NOT NULL"),
+    ("points", pa.list_(POINT), "FLOAT[3][] NOT NULL"),
+)
+
+INDEX_ERRORS = _table(
+    "index_errors",
+    ("path", pa.string(), "VARCHAR NOT NULL"),
+    ("kind", pa.string(), "VARCHAR NOT NULL"),
+    ("message", pa.string(), "VARCHAR NOT NULL"),
+    ("size_bytes", pa.int64(), "BIGINT NOT NULL"),
+    ("mtime_ns", pa.int64(), "BIGINT NOT NULL"),
+    ("content_hash", pa.string(), "VARCHAR"),
+)
+
+# Tables of an episode's rows, children first (the order rows are deleted in).
+EPISODE_TABLES: tuple[Table, ...] = (STEPS, TRAJECTORIES, CHANNELS, CLOUDS, EPISODES)
+ALL_TABLES: tuple[Table, ...] = (*EPISODE_TABLES, INDEX_ERRORS)
+
+# Kinds of `index_errors` rows.
+ERROR_KINDS = (
+    "empty",  # a file of zero bytes
+    "not_mcap",  # no MCAP magic at the start
+    "crc",  # a CRC check failed (data section, summary or a chunk)
+    "corrupt",  # MCAP records that cannot be parsed
+    "truncated",  # cut short before anything of the episode could be read
+    "not_knotlog",  # a valid MCAP file that is not a knotlog episode
+    "schema_version",  # a knotlog episode of another schema version
+    "unreadable",  # the file could not be read (permissions, I/O error)
+)

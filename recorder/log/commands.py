@@ -1,0 +1,179 @@
+"""What `knotlog record` and `knotlog info` do (their options are in `recorder.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from recorder.cli import episode_settings, simulator_import, step_target
+from recorder.log import dataset, topics
+from recorder.log.reader import EpisodeReader, TopicSummary
+from recorder.log.recording import EpisodeDone, RecordConfig
+from recorder.log.schedule import Schedule
+from recorder.progress import StepProgress, StepTally
+from schemas.generated.knotlog.step_result_pb2 import StepResult as StepResultMessage
+
+if TYPE_CHECKING:
+    from recorder.records import StepResult
+
+
+def _outcome(message: StepResultMessage) -> StepResult:
+    from recorder.records import StepResult
+
+    return StepResult(
+        episode=message.episode_seed,
+        step=message.index,
+        attempted=message.attempted,
+        label=message.label,
+        reason=message.reason,
+        crossings_before=message.crossings_before,
+        crossings_after=message.crossings_after,
+        overhand=message.overhand,
+        start_time_ns=message.start_time_ns,
+        end_time_ns=message.end_time_ns,
+    )
+
+
+# -- knotlog record ----------------------------------------------------------------------
+
+
+def record(args: argparse.Namespace) -> int:
+    from recorder.log import workers
+
+    out = Path(args.out)
+    config = RecordConfig(out, args.seed, episode_settings(args), images=args.images)
+    steps = step_target(args)
+    dataset.prepare(out, resume=args.resume, overwrite=args.overwrite)
+    results: dict[int, list[StepResult]] = {}
+    if args.resume and dataset.episode_files(out):
+        from recorder.log.recording import episode_header
+
+        with simulator_import():
+            expected = episode_header(config, 0).metadata()
+        found = dataset.finished_episodes(out, base_seed=args.seed, expected_metadata=expected)
+        results = {i: [_outcome(m) for m in found[i]] for i in found}
+    schedule = Schedule(
+        steps=steps, episodes=args.episodes, finished={i: len(r) for i, r in results.items()}
+    )
+    tally = StepTally()
+    for index in sorted(results):
+        for result in results[index]:
+            tally.add(result)
+        tally.episodes += 1
+    running: dict[int, list[StepResult]] = defaultdict(list)
+    progress = StepProgress(
+        tally,
+        total_steps=steps,
+        total_episodes=args.episodes,
+        mode=args.progress,
+        description="recording",
+    )
+
+    def on_step(index: int, result: StepResult) -> None:
+        running[index].append(result)
+        tally.add(result)
+        progress.refresh()
+
+    def on_done(done: EpisodeDone) -> None:
+        results[done.index] = running.pop(done.index, [])
+        tally.episodes += 1
+        progress.refresh()
+
+    try:
+        with progress:
+            last = workers.record_all(
+                config, schedule, workers=args.workers, on_step=on_step, on_done=on_done
+            )
+    finally:
+        dataset.remove_partials(out)  # an interrupted episode; complete files stay
+    dataset.remove_beyond(out, base_seed=args.seed, last_index=last)
+    kept = StepTally(started=tally.started)
+    for index in range(last + 1):
+        for result in results[index]:
+            kept.add(result)
+        kept.episodes += 1
+    files = dataset.episode_files(out)
+    size = sum(path.stat().st_size for path in files.values())
+    print("\n".join(kept.summary_lines()))
+    print(f"files         {len(files)} in {out} ({_size(size)})", flush=True)
+    return 0
+
+
+# -- knotlog info ------------------------------------------------------------------------
+
+
+def info(args: argparse.Namespace) -> int:
+    for number, name in enumerate(args.files):
+        with EpisodeReader(name) as log:
+            lines = describe(log)
+        if number:
+            print()
+        print("\n".join(lines), flush=True)
+    return 0
+
+
+def describe(log: EpisodeReader) -> list[str]:
+    meta = log.metadata
+    results = log.step_results()
+    failures = sum(r.label == "failure" for r in results)
+    knot = "yes" if results and results[-1].overhand else "no"
+    duration_ns = log.end_ns - log.start_ns
+    lines = [
+        str(log.path),
+        f"  seed      {meta['seed']} (base seed {meta['base_seed']}, index {meta['index']})",
+        f"  recorded  knotlog {meta['software_version']}, schema {meta['schema_version']}, "
+        f"{meta['simulator']}, images {'yes' if meta['images'] == 'true' else 'no'}",
+        f"  duration  {_seconds(duration_ns)} of simulation time "
+        f"({_seconds(log.start_ns)} to {_seconds(log.end_ns)})",
+        f"  size      {_size(log.size_bytes)}, {log.chunk_count} chunks, "
+        f"{log.message_count:,} messages",
+        f"  steps     {len(results)} ({failures} failed), knot tied: {knot}",
+    ]
+    rows: list[tuple[str, ...]] = [("step", "attempted", "label", "reason", "crossings", "time")]
+    for r in results:
+        crossings = f"{r.crossings_before or '-'} -> {r.crossings_after or '-'}"
+        span = f"{_seconds(r.start_time_ns)} - {_seconds(r.end_time_ns)}"
+        rows.append((str(r.index), r.attempted, r.label, r.reason, crossings, span))
+    lines += _table(rows, indent=4, right=(0,))
+    lines.append("  topics")
+    rows = [("topic", "schema", "messages", "rate", "while active")]
+    rows += [_topic_row(t, duration_ns) for t in log.topic_summaries()]
+    lines += _table(rows, indent=4, right=(2, 3, 4))
+    return lines
+
+
+def _topic_row(t: TopicSummary, duration_ns: int) -> tuple[str, ...]:
+    rate = f"{t.messages / (duration_ns * 1e-9):.2f} Hz" if duration_ns > 0 else "-"
+    active = "-"
+    if t.median_period_ns:
+        active = f"{1e9 / t.median_period_ns:.1f} Hz"
+    return (t.topic, t.schema, f"{t.messages:,}", rate, active)
+
+
+def _table(rows: Sequence[Sequence[str]], *, indent: int, right: tuple[int, ...]) -> list[str]:
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    out = []
+    for row in rows:
+        cells = [
+            cell.rjust(width) if i in right else cell.ljust(width)
+            for i, (cell, width) in enumerate(zip(row, widths, strict=True))
+        ]
+        out.append(" " * indent + "  ".join(cells).rstrip())
+    return out
+
+
+def _seconds(ns: int) -> str:
+    return f"{ns * 1e-9:.3f} s"
+
+
+def _size(n_bytes: int) -> str:
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n_bytes >= scale:
+            return f"{n_bytes / scale:.1f} {unit}"
+    return f"{n_bytes} B"
+
+
+assert topics.STEP_RESULT.schema == StepResultMessage.DESCRIPTOR.full_name

@@ -1,0 +1,109 @@
+"""The output folder of `knotlog record`: what it holds, and getting it ready.
+
+A recording owns the files named `episode-<seed>.mcap` and `episode-<seed>.mcap.partial`
+in its folder; `--overwrite` and `--resume` delete only those, never anything else.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Mapping
+from pathlib import Path
+
+from recorder.exceptions import KnotlogError
+from recorder.log import topics
+from recorder.log.reader import EpisodeReader
+from schemas.generated.knotlog.step_result_pb2 import StepResult
+
+# Same as recorder.episode.EPISODES_PER_BASE_SEED (a test checks), without importing the
+# simulator into the process that only schedules.
+EPISODES_PER_BASE_SEED = 100_000
+
+
+def base_and_index(seed: int) -> tuple[int, int]:
+    """(base seed, index) of an episode seed: the inverse of `episode_seed`."""
+    return divmod(seed, EPISODES_PER_BASE_SEED)
+
+
+def episode_files(out: Path) -> dict[int, Path]:
+    """seed -> path of every finished episode file in `out`."""
+    found = {}
+    for path in sorted(out.iterdir()) if out.is_dir() else ():
+        seed = topics.seed_of_file_name(path.name)
+        if seed is not None and path.is_file():
+            found[seed] = path
+    return found
+
+
+def partial_files(out: Path) -> list[Path]:
+    suffix = topics.FILE_SUFFIX + topics.PARTIAL_SUFFIX
+    if not out.is_dir():
+        return []
+    return sorted(
+        p
+        for p in out.iterdir()
+        if p.name.endswith(suffix)
+        and topics.seed_of_file_name(p.name[: -len(topics.PARTIAL_SUFFIX)]) is not None
+    )
+
+
+def remove_partials(out: Path) -> None:
+    for path in partial_files(out):
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def prepare(out: Path, *, resume: bool, overwrite: bool) -> None:
+    """Create `out`, or refuse a non-empty one unless resuming or overwriting."""
+    if out.exists() and not out.is_dir():
+        raise KnotlogError(f"--out {out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (resume or overwrite):
+        raise KnotlogError(
+            f"--out {out} is not empty: pass --resume to complete its recording "
+            "or --overwrite to replace its episode files"
+        )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise KnotlogError(f"cannot create --out {out}: {e.strerror or e}") from e
+    if overwrite:
+        for path in episode_files(out).values():
+            path.unlink()
+    remove_partials(out)
+
+
+def finished_episodes(
+    out: Path, *, base_seed: int, expected_metadata: Mapping[str, str]
+) -> dict[int, list[StepResult]]:
+    """index -> step results of the finished episodes in `out`, checked to belong to this
+    recording: base seed, and every metadata value but the seed's own."""
+    found: dict[int, list[StepResult]] = {}
+    for seed, path in episode_files(out).items():
+        base, index = base_and_index(seed)
+        if base != base_seed:
+            raise KnotlogError(
+                f"{path} belongs to base seed {base}, not {base_seed}: "
+                "use another --out, or --overwrite"
+            )
+        with EpisodeReader(path) as log:
+            for key, value in expected_metadata.items():
+                if key in topics.PER_EPISODE_KEYS:
+                    continue
+                if log.metadata.get(key) != value:
+                    raise KnotlogError(
+                        f"{path} was recorded with other settings ({key} "
+                        f"{log.metadata.get(key)!r}, now {value!r}): use --overwrite"
+                    )
+            found[index] = log.step_results()
+    return found
+
+
+def remove_beyond(out: Path, *, base_seed: int, last_index: int) -> list[Path]:
+    """Delete the episode files of this base seed past `last_index`; return them."""
+    removed = []
+    for seed, path in episode_files(out).items():
+        base, index = base_and_index(seed)
+        if base == base_seed and index > last_index:
+            path.unlink()
+            removed.append(path)
+    return removed

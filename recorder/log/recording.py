@@ -1,0 +1,89 @@
+"""Recording one episode to its file: the episode's header (what the `episode` metadata
+says) and the loop that writes each finished step as `run_episode` yields it.
+
+Runs in a worker process (`recorder.log.workers`) or in-process (benchmarks, tests).
+The simulator is imported on first use, so the main process can hold a `RecordConfig`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from importlib.metadata import version
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from recorder.log import topics
+from recorder.log.header import EpisodeHeader
+from recorder.log.writer import EpisodeWriter
+
+if TYPE_CHECKING:
+    from recorder.records import EpisodeSettings, StepResult
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """What every episode of one `knotlog record` run shares (picklable, for workers)."""
+
+    out: Path
+    base_seed: int
+    settings: EpisodeSettings
+    images: bool = False
+    fsync: bool = True
+
+
+@dataclass(frozen=True)
+class EpisodeDone:
+    index: int
+    seed: int
+    steps: int
+    bytes_written: int
+
+
+def episode_header(config: RecordConfig, index: int) -> EpisodeHeader:
+    """The header of episode `index`: the parameters `run_episode` runs it with.
+
+    `run_episode` builds its world and camera from these classes' defaults."""
+    from recorder.camera import Camera
+    from recorder.episode import episode_seed
+    from recorder.gripper import GripperParams
+    from recorder.rope import RopeParams
+    from recorder.world import PhysicsParams
+
+    return EpisodeHeader(
+        seed=episode_seed(config.base_seed, index),
+        base_seed=config.base_seed,
+        index=index,
+        images=config.images,
+        camera=Camera.overhead(),
+        simulator=f"pybullet {version('pybullet')}",
+        episode_settings=asdict(config.settings),
+        rope_params=asdict(RopeParams()),
+        gripper_params=asdict(GripperParams()),
+        physics_params=asdict(PhysicsParams()),
+    )
+
+
+def episode_path(config: RecordConfig, seed: int) -> Path:
+    return config.out / topics.episode_file_name(seed)
+
+
+def record_episode(
+    config: RecordConfig,
+    index: int,
+    *,
+    on_step: Callable[[StepResult], None] | None = None,
+) -> EpisodeDone:
+    """Run episode `index` and write it to `<out>/episode-<seed>.mcap` (via `.partial`)."""
+    from recorder.episode import run_episode
+
+    header = episode_header(config, index)
+    writer = EpisodeWriter(episode_path(config, header.seed), header=header, fsync=config.fsync)
+    steps = 0
+    with writer:
+        for record in run_episode(header.seed, config.settings, images=config.images):
+            writer.write_step(record)  # flushed: at most the next step is lost
+            steps += 1
+            if on_step is not None:
+                on_step(record.result)
+    return EpisodeDone(index, header.seed, steps, writer.bytes_written)

@@ -1,0 +1,200 @@
+"""Worker processes for `knotlog record`: each records whole episodes, one at a time,
+by index; the main process decides which (`Schedule`) and collects their events.
+
+Workers are spawned (not forked), so each builds its own pybullet world from nothing.
+They ignore SIGINT: Ctrl-C reaches the main process, which terminates them. An episode
+a worker was writing when terminated is left as a `.partial`, never under its final name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing as mp
+import pickle
+import queue
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from multiprocessing.process import BaseProcess
+from multiprocessing.queues import Queue, SimpleQueue
+from types import FrameType
+from typing import TYPE_CHECKING, Any
+
+from recorder.exceptions import KnotlogError
+from recorder.log.schedule import Schedule
+
+if TYPE_CHECKING:
+    from recorder.log.recording import EpisodeDone, RecordConfig
+    from recorder.records import StepResult
+
+STEP, DONE, FAILED = "step", "done", "failed"
+POLL_S = 0.25
+JOIN_TIMEOUT_S = 10.0
+
+
+def _work(
+    pickled_config: bytes, worker_id: int, tasks: SimpleQueue[Any], events: Queue[Any]
+) -> None:
+    """A worker's main: record the episode of each index received, until None.
+
+    The config comes pickled so that unpickling it (which imports the simulator) happens
+    inside `simulator_import`, which hides pybullet's banner."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from recorder.cli import simulator_import
+
+    try:
+        with simulator_import():
+            from recorder.log.recording import record_episode
+
+            config: RecordConfig = pickle.loads(pickled_config)
+    except KnotlogError as e:
+        events.put((FAILED, worker_id, None, str(e)))
+        return
+    while (index := tasks.get()) is not None:
+
+        def on_step(result: StepResult, index: int = index) -> None:
+            events.put((STEP, worker_id, index, result))
+
+        try:
+            done = record_episode(config, index, on_step=on_step)
+        except Exception as e:
+            events.put((FAILED, worker_id, index, f"{type(e).__name__}: {e}"))
+            return
+        events.put((DONE, worker_id, index, done))
+
+
+@dataclass
+class _Worker:
+    process: BaseProcess
+    tasks: SimpleQueue[Any]
+    index: int | None = None  # the episode it is recording
+
+
+@dataclass
+class Pool:
+    """Up to `size` workers, started as work appears; a context manager that stops them."""
+
+    config: RecordConfig
+    size: int
+    context: Any = field(default_factory=lambda: mp.get_context("spawn"))
+    workers: list[_Worker] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.events: Queue[Any] = self.context.Queue()
+
+    def __enter__(self) -> Pool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def idle(self) -> _Worker | None:
+        for worker in self.workers:
+            if worker.index is None:
+                return worker
+        if len(self.workers) >= self.size:
+            return None
+        tasks: SimpleQueue[Any] = self.context.SimpleQueue()
+        process = self.context.Process(
+            target=_work,
+            args=(pickle.dumps(self.config), len(self.workers), tasks, self.events),
+            name=f"knotlog-record-{len(self.workers)}",
+            daemon=True,
+        )
+        process.start()
+        self.workers.append(_Worker(process, tasks))
+        return self.workers[-1]
+
+    def has_room(self) -> bool:
+        return len(self.workers) < self.size or any(w.index is None for w in self.workers)
+
+    def busy(self) -> list[_Worker]:
+        return [w for w in self.workers if w.index is not None]
+
+    def event(self) -> tuple[str, int, int | None, Any] | None:
+        """The next event, or None after POLL_S; raises if a busy worker died."""
+        try:
+            kind, worker_id, index, payload = self.events.get(timeout=POLL_S)
+        except queue.Empty:
+            for worker in self.busy():
+                code = worker.process.exitcode
+                if code is not None:
+                    raise KnotlogError(
+                        f"the worker recording episode index {worker.index} died (exit code {code})"
+                    ) from None
+            return None
+        return kind, worker_id, index, payload
+
+    def stop(self) -> None:
+        """Terminate busy workers, let idle ones exit, and wait for all of them."""
+        for worker in self.workers:
+            if worker.index is not None:
+                worker.process.terminate()
+            elif worker.process.is_alive():
+                with contextlib.suppress(OSError):
+                    worker.tasks.put(None)
+        for worker in self.workers:
+            worker.process.join(JOIN_TIMEOUT_S)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+        self.workers.clear()
+        self.events.close()
+        self.events.cancel_join_thread()
+
+
+def record_all(
+    config: RecordConfig,
+    schedule: Schedule,
+    *,
+    workers: int,
+    on_step: Callable[[int, StepResult], None],
+    on_done: Callable[[EpisodeDone], None],
+) -> int:
+    """Record episodes until `schedule` settles; return its last index (-1 when empty).
+
+    Episodes started speculatively past that index are stopped; their files stay (the
+    caller deletes them), as do the `.partial` files of any interrupted episode."""
+    with _interrupt_on_sigterm(), Pool(config, workers) as pool:
+        while (last := schedule.last_index()) is None:
+            while pool.has_room() and (index := schedule.next_index()) is not None:
+                worker = pool.idle()
+                assert worker is not None
+                worker.index = index
+                worker.tasks.put(index)
+            if not pool.busy():
+                raise RuntimeError("schedule is stuck: nothing running and nothing settled")
+            event = pool.event()
+            if event is None:
+                continue
+            kind, worker_id, index, payload = event
+            if kind == FAILED:
+                what = "a worker" if index is None else f"episode index {index}"
+                raise KnotlogError(f"{what} failed: {payload}")
+            assert index is not None
+            if kind == STEP:
+                schedule.step(index)
+                on_step(index, payload)
+            elif kind == DONE:
+                pool.workers[worker_id].index = None
+                schedule.finish(index, payload.steps)
+                on_done(payload)
+        return last
+
+
+@contextlib.contextmanager
+def _interrupt_on_sigterm() -> Iterator[None]:
+    """Treat SIGTERM like Ctrl-C while recording, so that it cleans up the same way."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
