@@ -21,7 +21,7 @@ SETTLE_SPEED_M_S = 0.005
 @dataclass(frozen=True)
 class PhysicsParams:
     time_step_ns: int = TIME_STEP_NS
-    solver_iterations: int = 25
+    solver_iterations: int = 40
     table_friction: float = 0.9
     settle_timeout_s: float = 4.0
 

@@ -75,6 +75,9 @@ def point_cloud(points: NDArray[np.floating], *, time_ns: int, frame_id: str) ->
         point_stride=3 * size,
         data=array.tobytes(),
     )
+    # An explicit identity pose: without a position submessage, rerun's MCAP converter
+    # reads the cloud's instance pose as null and its .rrd fails `rerun rrd verify`.
+    cloud.pose.position.SetInParent()
     cloud.pose.orientation.w = 1.0
     kind = _POINT_TYPES[array.dtype]
     for i, name in enumerate("xyz"):
