@@ -8,10 +8,13 @@ py := venv + "/bin/python"
 setup:
     bash .ci/setup
 
-# Record the default dataset (~300 steps) into logs/default, then summarise a file of it.
+# Record the default dataset (~300 steps) into logs/default, summarise a file of it, then
+# index the dataset (logs/default/index.duckdb) and print its label counts.
 demo:
     {{py}} -m recorder.cli record --out logs/default --steps 300 --seed 0 --workers 2 --overwrite
     {{py}} -m recorder.cli info logs/default/episode-0.mcap
+    {{py}} -m recorder.cli index logs/default
+    {{py}} -m recorder.cli query "FROM label_counts" --db logs/default/index.duckdb
 
 # Fast test suite (< 15 minutes).
 test *ARGS:
@@ -31,6 +34,8 @@ lint:
 bench:
     {{py}} -m bench.simulation
     {{py}} -m bench.logging
+    {{py}} -m bench.index
+    {{py}} -m bench.features
 
 # Regenerate schemas/generated/ from schemas/knotlog/*.proto (protoc from grpcio-tools).
 schemas:

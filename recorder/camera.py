@@ -59,6 +59,18 @@ class CameraIntrinsics:
         """3x4 projection for foxglove.CameraCalibration (R = identity, D = zeros, plumb_bob)."""
         return np.hstack([self.k_matrix(), np.zeros((3, 1))])
 
+    def calibration_fields(self) -> dict[str, object]:
+        """The fields of a foxglove.CameraCalibration (row-major lists; no distortion)."""
+        return {
+            "width": self.width,
+            "height": self.height,
+            "distortion_model": "plumb_bob",
+            "D": [0.0] * 5,
+            "K": self.k_matrix().ravel().tolist(),
+            "R": np.eye(3).ravel().tolist(),
+            "P": self.p_matrix().ravel().tolist(),
+        }
+
     def opengl_projection(self) -> list[float]:
         """Column-major 4x4 OpenGL projection reproducing K (image row 0 at the top)."""
         w, h, n, f = self.width, self.height, self.near_m, self.far_m
@@ -82,6 +94,15 @@ class Camera:
     intrinsics: CameraIntrinsics = field(default_factory=CameraIntrinsics)
     position_in_world: tuple[float, float, float] = (0.0, 0.0, 1.0)
     orientation_in_world: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # x,y,z,w
+
+    def __post_init__(self) -> None:
+        # Plain float tuples whatever was passed (lists, numpy arrays): hashable, exact.
+        pos = tuple(float(v) for v in self.position_in_world)
+        quat = tuple(float(v) for v in self.orientation_in_world)
+        if len(pos) != 3 or len(quat) != 4:
+            raise ValueError("position is (x, y, z), orientation a quaternion (x, y, z, w)")
+        object.__setattr__(self, "position_in_world", pos)
+        object.__setattr__(self, "orientation_in_world", quat)
 
     @classmethod
     def overhead(
@@ -147,7 +168,7 @@ def render(
     n, f = intr.near_m, intr.far_m
     # Invert the OpenGL depth mapping: zbuf in [0,1] -> eye-space distance along the axis.
     depth = f * n / (f - (f - n) * zb)
-    depth[zb >= 1.0] = np.nan  # nothing hit before the far plane
+    depth[zb >= 1.0 - 1e-5] = np.nan  # nothing hit: the cleared buffer (~1, not quite)
     if depth_noise_m > 0.0:
         if rng is None:
             raise ValueError("depth_noise_m > 0 needs an rng (for reproducible noise)")
@@ -189,11 +210,13 @@ def _pixel_rays(intr: CameraIntrinsics) -> NDArray[np.float32]:
     return rays.astype(np.float32)
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=4)
 def _world_rays(camera: Camera) -> NDArray[np.float32]:
     """Pixel rays rotated into world (a point is then ray * depth + camera position)."""
-    rotation = camera.world_from_camera()[:3, :3]
-    return np.ascontiguousarray(_pixel_rays(camera.intrinsics) @ rotation.T.astype(np.float32))
+    rotation = camera.world_from_camera()[:3, :3].astype(np.float32)
+    # einsum, not `@`: float32 (N, 3) @ (3, 3) goes through a slow BLAS path (~0.1 s).
+    rays: NDArray[np.float32] = np.einsum("nj,ij->ni", _pixel_rays(camera.intrinsics), rotation)
+    return rays
 
 
 def _valid_depth(depth_m: NDArray[np.float32], intr: CameraIntrinsics) -> NDArray[np.bool_]:
@@ -212,7 +235,9 @@ def depth_to_points_in_camera(
 
 def camera_to_world(points_in_camera: NDArray[np.floating], camera: Camera) -> NDArray[np.float64]:
     pose = camera.world_from_camera()
-    return np.asarray(points_in_camera, dtype=np.float64) @ pose[:3, :3].T + pose[:3, 3]
+    points = np.asarray(points_in_camera, dtype=np.float64)
+    world: NDArray[np.float64] = np.einsum("nj,ij->ni", points, pose[:3, :3]) + pose[:3, 3]
+    return world
 
 
 def depth_to_points_in_world(depth_m: NDArray[np.float32], camera: Camera) -> NDArray[np.float32]:
@@ -231,16 +256,25 @@ def scene_cloud(
     voxel_size_m: float = 0.004,
     table_height_m: float = 0.0,
     table_clearance_m: float = 0.002,
+    noise_aware: bool = True,
 ) -> NDArray[np.float32]:
-    """Workspace points above the (known) table, voxel-downsampled, sorted by (x, y, z)."""
+    """Workspace points above the (known) table, voxel-downsampled, sorted by (x, y, z).
+
+    The table is cut at `table_height_m + table_clearance_m`. With `noise_aware`, the
+    clearance is raised to 3x the depth noise the table itself shows in this frame, so
+    noise leaves only sparse specks, not a carpet (with no noise nothing changes)."""
     z = frame.depth_m.reshape(-1)
     rays = _world_rays(camera)
     origin = np.asarray(camera.position_in_world, dtype=np.float32)
     # Cut on world height first: it is one multiply-add per pixel and drops the table,
     # which is most of the image, before the full 3D points are formed.
     height = rays[:, 2] * z + origin[2]
-    z_low = max(workspace.z_min, table_height_m + table_clearance_m)
-    keep = _valid_depth(frame.depth_m, camera.intrinsics) & (height >= z_low)
+    valid = _valid_depth(frame.depth_m, camera.intrinsics)
+    clearance = np.float32(table_clearance_m)
+    if noise_aware:  # the noise grows with range squared, so the cut does too
+        spread_at_1m = _table_spread(height[valid], z[valid], table_height_m)
+        clearance = np.maximum(clearance, 3.0 * spread_at_1m * z**2)
+    keep = valid & (height >= table_height_m + clearance) & (height >= workspace.z_min)
     keep &= height <= workspace.z_max
     idx = np.flatnonzero(keep)
     points = (rays[idx] * z[idx, None] + origin).astype(np.float64)
@@ -253,3 +287,16 @@ def scene_cloud(
     # open3d's voxel order is an implementation detail; sorting makes the output canonical.
     order = np.lexsort((points[:, 2], points[:, 1], points[:, 0]))
     return np.ascontiguousarray(points[order], dtype=np.float32)
+
+
+def _table_spread(
+    height: NDArray[np.float32], depth: NDArray[np.float32], table_height_m: float
+) -> float:
+    """Robust std, scaled to 1 m range, of the heights seen near the table (most pixels
+    are the table): what depth noise does to a flat surface."""
+    height, depth = height[::7], depth[::7]  # a sample is plenty and keeps this cheap
+    near = np.abs(height - table_height_m) < 0.02
+    if np.count_nonzero(near) < 100:
+        return 0.0
+    scaled = (height[near] - table_height_m) / depth[near] ** 2
+    return float(1.4826 * np.median(np.abs(scaled - np.median(scaled))))

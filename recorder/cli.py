@@ -40,7 +40,7 @@ class Command:
 
 
 COMMANDS: list[Command] = []  # built-in commands, in `knotlog --help` order
-COMMAND_MODULES: tuple[str, ...] = ()  # modules whose `COMMANDS` are added after these
+COMMAND_MODULES: tuple[str, ...] = ("analysis.commands",)  # modules whose `COMMANDS` follow these
 
 
 class KnotlogArgumentParser(argparse.ArgumentParser):

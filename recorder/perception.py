@@ -5,8 +5,8 @@ under strand's gap). So the ordering works in the table plane: find every X (whe
 footprint is wide in every direction), cut it out, and what is left are clean strands,
 each easy to order on its own. At each X the strand ends are paired up again (two
 strands that cross alternate around it), and the strands are chained from a tip.
-Heights come last: across each X, the pair whose line runs over the lower ground is the
-under strand, and its hidden heights are interpolated rather than read off the top.
+Heights come last: the raised part of an X is the over strand's top, so it lies along
+the over strand; the other one's hidden heights are interpolated, not read off the top.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import gaussian_filter1d
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
@@ -25,6 +26,8 @@ from recorder.exceptions import KnotlogError
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
 _End = tuple[int, int]  # (strand, 0 for its start / 1 for its end)
+Kinds = NDArray[np.int8]  # per path point: _ON_STRAND, _ACROSS or _HIDDEN
+_ON_STRAND, _ACROSS, _HIDDEN = 0, 1, 2
 
 _STEP_M = 0.005  # spacing of the internal polylines: a crossing spans only ~3 cm
 _CELL_M = 0.003  # the footprint is flattened to one point per cell this size
@@ -74,12 +77,13 @@ class RopeEstimate:
         n = float(np.linalg.norm(d))
         return d / n if n > 0 else np.array([1.0, 0.0, 0.0])
 
-    def fraction_of(self, point: NDArray[np.floating]) -> float:
+    def fraction_of(self, point: ArrayLike) -> float:
         """Arc-length fraction of the skeleton point nearest `point` (3D, so over/under differ)."""
+        p = np.asarray(point, dtype=np.float64)
         a, b = self.skeleton_in_world[:-1], self.skeleton_in_world[1:]
         ab = b - a
-        t = np.clip(np.sum((np.asarray(point) - a) * ab, axis=1) / np.sum(ab * ab, axis=1), 0, 1)
-        i = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - point, axis=1)))
+        t = np.clip(np.sum((p - a) * ab, axis=1) / np.sum(ab * ab, axis=1), 0, 1)
+        i = int(np.argmin(np.linalg.norm(a + t[:, None] * ab - p, axis=1)))
         return float((self._arc[i] + t[i] * (self._arc[i + 1] - self._arc[i])) / self._arc[-1])
 
     def reversed(self) -> RopeEstimate:
@@ -87,7 +91,7 @@ class RopeEstimate:
 
 
 def estimate_rope(
-    points_in_world: NDArray[np.floating],
+    points_in_world: ArrayLike,
     *,
     rope_radius_m: float = 0.005,
     max_height_m: float = 0.06,
@@ -103,6 +107,7 @@ def estimate_rope(
     """
     pts = np.asarray(points_in_world, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] <= max_height_m)]
+    pts = pts[np.lexsort(pts.T[::-1])]  # the same cloud in any order gives the same answer
     if len(pts) >= min_points:
         pts = _largest_cluster(pts, rope_radius_m)
     extent = float(np.linalg.norm(np.ptp(pts[:, :2], axis=0))) if len(pts) else 0.0
@@ -112,11 +117,12 @@ def estimate_rope(
             f" across (need {min_points} points, {min_length_m} m)"
         )
     flat = _flatten(pts, _CELL_M)
-    path, hidden = _order(flat, rope_radius_m)
-    path, hidden = _extend_ends(path, hidden, flat[:, :2], rope_radius_m)
+    path, kind = _order(flat, rope_radius_m)
+    path, kind = _extend_ends(path, kind, flat[:, :2], rope_radius_m)
     if _arc_length(path) < min_length_m:
         raise RopeNotFound(f"traced only {_arc_length(path):.3f} m of rope")
-    skeleton = _resample(np.column_stack([path, _heights(path, hidden, pts)]), spacing_m)
+    path = gaussian_filter1d(path, 1.0, axis=0, mode="nearest")  # slice centres wobble ~1 mm
+    skeleton = _resample(np.column_stack([path, _heights(path, kind, pts)]), spacing_m)
     if tuple(skeleton[-1, :2]) < tuple(skeleton[0, :2]):
         skeleton = skeleton[::-1]
     return RopeEstimate(skeleton, _arc_length(skeleton))
@@ -125,9 +131,9 @@ def estimate_rope(
 # --- ordering ----------------------------------------------------------------------------
 
 
-def _order(flat: Array, radius: float) -> tuple[Array, NDArray[np.bool_]]:
-    """Centreline in the table plane from one end to the other, ~5 mm apart, and which
-    of its points are hidden (where it passes under another strand)."""
+def _order(flat: Array, radius: float) -> tuple[Array, Kinds]:
+    """Centreline in the table plane from one end to the other, ~5 mm apart, and what
+    each of its points is: on a strand, across a crossing, or hidden under one."""
     xy = flat[:, :2]
     junction = _junctions(xy, radius)
     strands, meets = _strands(xy, junction)
@@ -137,6 +143,10 @@ def _order(flat: Array, radius: float) -> tuple[Array, NDArray[np.bool_]]:
     under: set[frozenset[_End]] = set()
     for j in sorted(set(meets.values())):
         ends = [e for e, m in meets.items() if m == j]
+        if len(ends) == 1:  # a dead end: a tip curled into a hook or a knot, not a crossing
+            (s, side), tip = ends[0], _along_blob(xy[junction == j], _end_point(ends[0], strands))
+            strands[s] = np.vstack([tip[::-1], strands[s]] if side == 0 else [strands[s], tip])
+            continue
         # A strand lying on another reaches well above a single strand's top.
         pairs = _pair_at(ends, strands, bool(np.max(flat[junction == j, 2]) > 3 * radius))
         partner.update(pairs)
@@ -194,8 +204,8 @@ def _strands(xy: Array, junction: NDArray[np.int64]) -> tuple[list[Array], dict[
         # Centres of 5 mm slices across the band, in order along it.
         part = np.floor(along / _STEP_M).astype(np.intp)
         count = np.bincount(part)
-        line = np.column_stack([np.bincount(part, member[:, c]) for c in (0, 1)])
-        line = line[count > 0] / count[count > 0, None]
+        sums = np.column_stack([np.bincount(part, member[:, c]) for c in (0, 1)])
+        line: Array = sums[count > 0] / count[count > 0, None]
         if near_crossing is None:
             strands.append(line)
             continue
@@ -216,6 +226,23 @@ def _strands(xy: Array, junction: NDArray[np.int64]) -> tuple[list[Array], dict[
     return strands, meets
 
 
+def _along_blob(blob: Array, entry: Array) -> Array:
+    """Centres of 5 mm slices through a blob, by distance within it from `entry`."""
+    nodes = np.vstack([entry, blob])
+    pairs = cKDTree(nodes).query_pairs(_LINK_M, output_type="ndarray").reshape(-1, 2)
+    door = np.flatnonzero(np.linalg.norm(blob - entry, axis=1) < 0.015) + 1  # as in meets
+    pairs = np.vstack([pairs, np.column_stack([np.zeros_like(door), door])])
+    w = np.linalg.norm(nodes[pairs[:, 0]] - nodes[pairs[:, 1]], axis=1)
+    graph = coo_matrix((w, (pairs[:, 0], pairs[:, 1])), shape=(len(nodes),) * 2)
+    dist = dijkstra(graph, directed=False, indices=0)[1:]
+    reach = np.isfinite(dist)
+    part = np.floor(dist[reach] / _STEP_M).astype(np.intp)
+    count = np.bincount(part)
+    sums = np.column_stack([np.bincount(part, blob[reach, c]) for c in (0, 1)])
+    line: Array = sums[count > 0] / count[count > 0, None]
+    return line
+
+
 def _along_band(member: Array) -> Array:
     """Distance along a band (one strand's footprint) from one of its tips."""
     centred = member - member.mean(axis=0)
@@ -232,7 +259,8 @@ def _along_band(member: Array) -> Array:
 
 
 def _end_point(end: _End, strands: list[Array]) -> Array:
-    return strands[end[0]][-1 if end[1] else 0]
+    point: Array = strands[end[0]][-1 if end[1] else 0]
+    return point
 
 
 def _end_geometry(end: _End, strands: list[Array]) -> tuple[Array, float, float]:
@@ -260,10 +288,20 @@ def _pair_at(ends: list[_End], strands: list[Array], raised: bool) -> dict[_End,
 
     Two strands that cross alternate around the crossing (A, B, A, B), so a raised
     junction with four ends pairs opposite ends, however the strands bend inside it.
-    Two ends only are a bend too tight to pass for a band. Anything else (strands
-    touching side by side, crossings run together) pairs for the least bend."""
+    Two ends only are a bend too tight to pass for a band, three on a flat junction a
+    hooked tip. Anything else (strands touching side by side, crossings run together)
+    pairs for the least bend."""
     if len(ends) == 2 and ends[0][0] != ends[1][0]:
         return {ends[0]: ends[1], ends[1]: ends[0]}
+    if len(ends) == 3 and not raised and len({e[0] for e in ends}) == 2:
+        # A tip hooked round onto itself: the rope comes in, bends round, and the short
+        # piece beyond the bend ends here too. Join the rope to that piece's nearer end.
+        (one,) = [e for e in ends if sum(f[0] == e[0] for f in ends) == 1]
+        near = min(
+            (e for e in ends if e != one),
+            key=lambda e: float(np.linalg.norm(_end_point(e, strands) - _end_point(one, strands))),
+        )
+        return {one: near, near: one}
     if len(ends) == 4 and raised:
         rel = np.array([_end_point(e, strands) for e in ends])
         rel -= rel.mean(axis=0)
@@ -332,7 +370,7 @@ def _under(
 def _bridge(a: _End, b: _End, strands: list[Array]) -> Array:
     """Points across a junction from end `a` to end `b` (both exclusive), on the cubic
     that leaves `a` and enters `b` along their headings: strands bend through crossings."""
-    (pa, ha, _), (pb, hb, _) = _end_geometry(a, strands), _end_geometry(b, strands)
+    ha, hb = _end_geometry(a, strands)[1], _end_geometry(b, strands)[1]
     pa, pb = _end_point(a, strands), _end_point(b, strands)
     span = float(np.linalg.norm(pb - pa))
     n = max(int(span / _STEP_M), 1)
@@ -349,25 +387,26 @@ def _bridge(a: _End, b: _End, strands: list[Array]) -> Array:
 
 def _chain(
     strands: list[Array], partner: dict[_End, _End], under: set[frozenset[_End]]
-) -> tuple[Array, NDArray[np.bool_]]:
-    """The longest chain of strands from an unpaired end through the pairings, with the
-    stretches across crossings where it runs underneath flagged."""
+) -> tuple[Array, Kinds]:
+    """The longest chain of strands from an unpaired end through the pairings, and the
+    kind of each of its points."""
     starts = [(s, k) for s in range(len(strands)) for k in (0, 1) if (s, k) not in partner]
-    best: tuple[float, Array, NDArray[np.bool_]] = (-1.0, np.zeros((0, 2)), np.zeros(0, bool))
+    best: tuple[float, Array, Kinds] = (-1.0, np.zeros((0, 2)), np.zeros(0, np.int8))
     for start in starts or [(0, 0)]:
         parts: list[Array] = []
-        flags: list[NDArray[np.bool_]] = []
+        flags: list[Kinds] = []
         seen: set[int] = set()
         end: _End | None = start
         while end is not None and end[0] not in seen:
             s, side = end
             seen.add(s)
             parts.append(strands[s] if side == 0 else strands[s][::-1])
-            flags.append(np.zeros(len(parts[-1]), dtype=bool))
+            flags.append(np.full(len(parts[-1]), _ON_STRAND, dtype=np.int8))
             end = partner.get((s, 1 - side))
             if end is not None and end[0] not in seen:
                 parts.append(_bridge((s, 1 - side), end, strands))
-                flags.append(np.full(len(parts[-1]), frozenset({(s, 1 - side), end}) in under))
+                hidden = frozenset({(s, 1 - side), end}) in under
+                flags.append(np.full(len(parts[-1]), _HIDDEN if hidden else _ACROSS, np.int8))
         path = np.vstack(parts)
         if _arc_length(path) > best[0] + 1e-9:
             best = (_arc_length(path), path, np.concatenate(flags))
@@ -386,7 +425,8 @@ def _largest_cluster(pts: Array, radius: float) -> Array:
     # Link coarse cells rather than points: far fewer pairs to look at.
     cells, member = np.unique(np.floor(pts[:, :2] / 0.01), axis=0, return_inverse=True)
     label = _components(cells * 0.01, 0.031)[member.ravel()]
-    return pts[label == np.argmax(np.bincount(label))]
+    biggest: Array = pts[label == np.argmax(np.bincount(label))]
+    return biggest
 
 
 def _components(xy: Array, link: float) -> NDArray[np.int64]:
@@ -425,14 +465,12 @@ def _resample(path: Array, spacing: float) -> Array:
     return np.column_stack([np.interp(t, s, path[:, k]) for k in range(path.shape[1])])
 
 
-def _extend_ends(
-    path: Array, hidden: NDArray[np.bool_], xy: Array, radius: float
-) -> tuple[Array, NDArray[np.bool_]]:
+def _extend_ends(path: Array, kind: Kinds, xy: Array, radius: float) -> tuple[Array, Kinds]:
     """Redo the last centimetre at each end along the rope's heading, out to the tip:
     the end slices of a band are short of it and lean with the end cap."""
     if len(path) > 12:
-        path, hidden = path[2:-2], hidden[2:-2]
-    out, flags = [path], [hidden]
+        path, kind = path[2:-2], kind[2:-2]
+    out, flags = [path], [kind]
     for end in (0, 1):
         p = path[-1] if end else path[0]
         u = p - (path[max(len(path) - 7, 0)] if end else path[min(6, len(path) - 1)])
@@ -444,17 +482,23 @@ def _extend_ends(
         mask = (along > 0) & (along < 0.03) & (np.abs(rel @ np.array([-u[1], u[0]])) < radius)
         if np.any(mask):
             out.insert(2 * end, (p + float(along[mask].max()) * u)[None])
-            flags.insert(2 * end, np.zeros(1, dtype=bool))
+            flags.insert(2 * end, np.zeros(1, dtype=np.int8))
     return np.vstack(out), np.concatenate(flags)
 
 
-def _heights(path: Array, hidden: NDArray[np.bool_], pts: Array) -> Array:
-    """Visible top height along the path; where it runs underneath, interpolated."""
+def _heights(path: Array, kind: Kinds, pts: Array) -> Array:
+    """Visible top height along the path; where it runs underneath, interpolated.
+
+    The 80th percentile of the points nearby is the top without a stray voxel; across a
+    crossing the search is wider, since the path there is drawn, not measured."""
+    tree = cKDTree(pts[:, :2])
     z = np.full(len(path), np.nan)
-    for i, near in enumerate(cKDTree(pts[:, :2]).query_ball_point(path, 0.004)):
-        if near and not hidden[i]:
-            z[i] = float(np.percentile(pts[near, 2], 80))
+    for i, (p, k) in enumerate(zip(path, kind, strict=True)):
+        near = tree.query_ball_point(p, 0.004 if k == _ON_STRAND else 0.006)
+        if near and k != _HIDDEN:
+            top = np.sort(pts[near, 2])
+            z[i] = float(top[int((0.8 if k == _ON_STRAND else 0.9) * (len(top) - 1))])
     ok = np.flatnonzero(np.isfinite(z))
     if len(ok) == 0:
         return np.zeros(len(path))
-    return np.interp(np.arange(len(z)), ok, z[ok])
+    return np.asarray(np.interp(np.arange(len(z)), ok, z[ok]), dtype=np.float64)

@@ -7,6 +7,7 @@ centreline, with under-strand points hidden beneath over strands removed, voxeli
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import open3d as o3d
@@ -25,7 +26,7 @@ def _resample(xy: Points, spacing: float) -> tuple[Points, Points]:
     """Points every `spacing` metres along a polyline, and their arc lengths."""
     seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    t = np.linspace(0.0, s[-1], int(math.ceil(s[-1] / spacing)) + 1)
+    t = np.linspace(0.0, s[-1], math.ceil(s[-1] / spacing) + 1)
     return np.column_stack([np.interp(t, s, xy[:, k]) for k in range(xy.shape[1])]), t
 
 
@@ -134,3 +135,153 @@ SHAPES: dict[str, tuple[Points, tuple[bool, ...]]] = {
     "two_crossings": (trochoid(2), (True, False)),
     "overhand": (open_trefoil(), (True, False, True)),
 }
+
+
+def rigid(points: Points, angle: float, shift: tuple[float, float]) -> Points:
+    """Rotate about z and shift in the table plane."""
+    c, s = math.cos(angle), math.sin(angle)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(points @ rot.T + [shift[0], shift[1], 0.0])
+
+
+def true_arc(centre: Points, skeleton: Points) -> tuple[Points, Points, Points]:
+    """Arc length along the true curve of each skeleton point.
+
+    Where strands overlap in xy the nearest true point is ambiguous, so each point takes,
+    among the true points within 12 mm, the one that best continues from the previous."""
+    dense, s = _resample(centre, 0.001)
+    tree = cKDTree(dense[:, :2])
+    arc = np.zeros(len(skeleton))
+    for i, p in enumerate(skeleton):
+        cand = np.asarray(tree.query_ball_point(p[:2], 0.012), dtype=np.intp)
+        if len(cand) == 0:
+            cand = np.array([tree.query(p[:2])[1]])
+        off = np.linalg.norm(dense[cand, :2] - p[:2], axis=1)
+        cost = off if i == 0 else np.abs(s[cand] - arc[i - 1] - 0.01) + 10 * off
+        arc[i] = s[cand[np.argmin(cost)]]
+    return arc, dense, s
+
+
+def assert_follows(est: RopeEstimate, centre: Points) -> None:
+    skeleton = est.skeleton_in_world
+    top = centre + [0.0, 0.0, RADIUS]  # the skeleton runs along the visible top surface
+    dense_top, _ = _resample(top, 0.001)
+    dist, _ = cKDTree(dense_top).query(skeleton)
+    assert dist.mean() < 0.01, f"mean distance {dist.mean():.4f} m"
+    for tip in (top[0], top[-1]):
+        assert np.linalg.norm(est.ends_in_world - tip, axis=1).min() < 0.02
+    arc, _, s = true_arc(centre, skeleton)
+    if arc[-1] < arc[0]:
+        arc = arc[::-1]
+    assert np.diff(arc).min() > -0.005, "skeleton order goes backwards along the rope"
+    assert est.length_m == pytest.approx(s[-1], rel=0.05)
+    spacing = np.linalg.norm(np.diff(skeleton, axis=0), axis=1)
+    assert np.all((spacing > 0.005) & (spacing < 0.015))
+
+
+MOTIONS = [(0.0, (0.0, 0.0)), (2.2, (0.12, -0.05)), (4.1, (-0.08, 0.1))]
+
+
+@pytest.mark.parametrize("motion", MOTIONS, ids=["identity", "moved-1", "moved-2"])
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_skeleton_follows_the_rope(name: str, motion: tuple[float, tuple[float, float]]) -> None:
+    centre = rigid(make_centreline(*SHAPES[name]), *motion)
+    assert_follows(estimate_rope(visible_cloud(centre)), centre)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("name", ["loop_under", "two_crossings", "overhand"])
+def test_random_rigid_motions_and_jitter(name: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    motion = rng.uniform(0.0, 2 * math.pi), tuple(rng.uniform(-0.15, 0.15, 2))
+    centre = rigid(make_centreline(*SHAPES[name]), *motion)
+    assert_follows(estimate_rope(visible_cloud(centre, rng)), centre)
+
+
+@pytest.mark.parametrize("name", ["loop", "loop_under", "two_crossings", "overhand"])
+def test_over_strand_is_higher_at_each_crossing(name: str) -> None:
+    xy, over_first = SHAPES[name]
+    centre = make_centreline(xy, over_first)
+    skeleton = estimate_rope(visible_cloud(centre)).skeleton_in_world
+    arc, dense, s = true_arc(centre, skeleton)
+    for first, second in _crossings(dense[:, :2], s):
+        z_first = skeleton[np.argmin(np.abs(arc - first)), 2]
+        z_second = skeleton[np.argmin(np.abs(arc - second)), 2]
+        first_on_top = np.interp(first, s, dense[:, 2]) > np.interp(second, s, dense[:, 2])
+        # The over strand's visible top is ~1 cm above the under strand's (hidden) one.
+        assert (z_first - z_second) * (1 if first_on_top else -1) > 0.005
+
+
+def test_straight_rope_skeleton_and_helpers() -> None:
+    centre = make_centreline(*SHAPES["straight"])
+    est = estimate_rope(visible_cloud(centre))
+    assert est.skeleton_in_world.shape[1] == 3
+    assert est.ends_in_world[0, 0] < est.ends_in_world[1, 0]  # first end: smaller x
+    np.testing.assert_allclose(est.point_at(0.5), [0.0, 0.0, 2 * RADIUS], atol=0.005)
+    np.testing.assert_allclose(est.point_at(0.0), est.ends_in_world[0])
+    np.testing.assert_allclose(est.point_at(2.0), est.ends_in_world[1])  # clamped
+    np.testing.assert_allclose(est.tangent_at(0.3), [1.0, 0.0, 0.0], atol=0.05)
+    assert est.fraction_of([0.2, 0.0, 0.01]) == pytest.approx((0.2 + 0.45) / 0.9, abs=0.02)
+    back = est.reversed()
+    np.testing.assert_allclose(back.skeleton_in_world, est.skeleton_in_world[::-1])
+    assert back.length_m == est.length_m
+    np.testing.assert_allclose(back.tangent_at(0.3), [-1.0, 0.0, 0.0], atol=0.05)
+    assert back.fraction_of([0.2, 0.0, 0.01]) == pytest.approx(1 - est.fraction_of([0.2, 0, 0.01]))
+    assert not est.skeleton_in_world.flags.writeable
+
+
+def test_fraction_of_tells_over_from_under_at_a_crossing() -> None:
+    centre = make_centreline(*SHAPES["loop"])
+    est = estimate_rope(visible_cloud(centre))
+    dense, s = _resample(centre, 0.001)
+    crossing = dense[np.searchsorted(s, _crossings(dense[:, :2], s)[0][0]), :2]
+    over = est.fraction_of(np.append(crossing, 0.03))
+    under = est.fraction_of(np.append(crossing, 0.0))
+    assert abs(over - under) > 0.2  # two different passes, far apart along the rope
+    assert est.point_at(over)[2] > est.point_at(under)[2] + 0.005
+
+
+def test_same_answer_for_any_point_order() -> None:
+    cloud = visible_cloud(make_centreline(*SHAPES["overhand"]))
+    shuffled = np.random.default_rng(3).permutation(cloud)
+    a, b = estimate_rope(cloud), estimate_rope(shuffled)
+    np.testing.assert_array_equal(a.skeleton_in_world, b.skeleton_in_world)
+
+
+def test_points_above_the_rope_are_ignored() -> None:
+    centre = make_centreline(*SHAPES["u"])
+    cloud = visible_cloud(centre)
+    gripper = np.random.default_rng(0).uniform([-0.05, -0.05, 0.2], [0.05, 0.05, 0.3], (500, 3))
+    est = estimate_rope(np.vstack([cloud, gripper]))
+    assert_follows(est, centre)
+    assert est.skeleton_in_world[:, 2].max() < 0.06
+
+
+def test_no_rope_raises() -> None:
+    with pytest.raises(RopeNotFound, match="points"):
+        estimate_rope(np.zeros((0, 3)))
+    with pytest.raises(RopeNotFound, match="points"):
+        estimate_rope(np.random.default_rng(0).uniform(-0.01, 0.01, (10, 3)))
+    blob = np.random.default_rng(1).uniform([0, 0, 0.005], [0.02, 0.02, 0.01], (200, 3))
+    with pytest.raises(RopeNotFound):
+        estimate_rope(blob)  # plenty of points, but nothing rope-like in length
+    with pytest.raises(RopeNotFound):
+        estimate_rope(np.random.default_rng(2).uniform([0, 0, 0.1], [0.5, 0.5, 0.2], (500, 3)))
+
+
+def test_rope_estimate_validates_its_skeleton() -> None:
+    with pytest.raises(ValueError):
+        RopeEstimate(np.zeros((1, 3)), 0.0)
+    with pytest.raises(ValueError):
+        RopeEstimate(np.zeros((5, 2)), 0.0)
+
+
+def test_fast_enough() -> None:
+    cloud = visible_cloud(make_centreline(*SHAPES["overhand"]))
+    estimate_rope(cloud)
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        estimate_rope(cloud)
+        times.append(time.perf_counter() - start)
+    assert min(times) < 0.1  # typically ~20 ms

@@ -16,6 +16,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -34,7 +36,6 @@ _FLAT_MESSAGES: dict[str, list[tuple[str, int, int, int, str]]] = {
         ("rotation", 5, _T.LABEL_OPTIONAL, _T.TYPE_BYTES, ""),
     ],
     "FlatTransforms": [("transforms", 1, _T.LABEL_REPEATED, _T.TYPE_MESSAGE, "FlatTransform")],
-    "TransformsBatch": [("items", 1, _T.LABEL_REPEATED, _T.TYPE_MESSAGE, "FlatTransforms")],
     "FlatGripperState": [
         ("timestamp", 1, _T.LABEL_OPTIONAL, _T.TYPE_BYTES, ""),
         ("gripper", 2, _T.LABEL_OPTIONAL, _T.TYPE_STRING, ""),
@@ -68,28 +69,6 @@ def _flat_classes() -> dict[str, Any]:
 _CLASSES = _flat_classes()
 
 
-def _varint(value: int) -> bytes:
-    out = bytearray()
-    while value >= 0x80:
-        out.append(value & 0x7F | 0x80)
-        value >>= 7
-    out.append(value)
-    return bytes(out)
-
-
-_ITEM_PREFIX = [b"\x0a" + _varint(n) for n in range(1 << 14)]  # field 1, length n
-
-
-def _batch(payloads: Sequence[bytes]) -> bytes:
-    """The payloads as the items of a repeated message field number 1."""
-    prefix, parts = _ITEM_PREFIX, []
-    for payload in payloads:
-        n = len(payload)
-        parts.append(prefix[n] if n < len(prefix) else b"\x0a" + _varint(n))
-        parts.append(payload)
-    return b"".join(parts)
-
-
 def _parse(name: str, data: bytes) -> Any:
     try:
         return _CLASSES[name].FromString(data)
@@ -100,47 +79,75 @@ def _parse(name: str, data: bytes) -> Any:
 def vectors(blobs: Sequence[bytes], n: int) -> NDArray[np.float64]:
     """(len(blobs), n) doubles from encoded Vector3 (n=3) or Quaternion (n=4) messages.
 
-    Fully encoded ones (every field present, in order: 9 bytes a field) are read with
-    numpy; the rest (proto3 leaves out fields that are exactly 0) are parsed one by one."""
+    Every field of these is a double (wire type 1: a key byte, then 8 bytes), so an
+    encoding is a run of 9-byte cells, whichever fields proto3 left out (those that are
+    exactly 0): numpy reads them all at once. Anything else is parsed one by one."""
     out = np.zeros((len(blobs), n))
-    full = 9 * n
     lengths = np.fromiter(map(len, blobs), np.int64, len(blobs))
-    good = np.flatnonzero(lengths == full)
-    if len(good):
-        raw = np.frombuffer(b"".join(blobs[i] for i in good.tolist()), np.uint8).reshape(-1, full)
-        tags = raw[:, 0::9]
-        ok = np.all(tags == (np.arange(1, n + 1) << 3 | 1), axis=1)
-        cells = raw.reshape(-1, n, 9)[:, :, 1:]
-        out[good[ok]] = np.ascontiguousarray(cells[ok]).view("<f8")[:, :, 0]
-        good = good[ok]
-    rest = np.setdiff1d(np.arange(len(blobs)), good, assume_unique=True)
-    for i in rest.tolist():
-        vec = _parse("Vec4", blobs[i])
+    cells = np.frombuffer(b"".join(blobs), np.uint8)
+    if len(cells) % 9 == 0 and not np.any(lengths % 9):
+        cells = cells.reshape(-1, 9)
+        keys = cells[:, 0].astype(np.int64)
+        field = (keys >> 3) - 1
+        if np.all((keys & 7) == 1) and np.all((field >= 0) & (field < n)):
+            rows = np.repeat(np.arange(len(blobs)), lengths // 9)
+            out[rows, field] = np.ascontiguousarray(cells[:, 1:]).view("<f8")[:, 0]
+            return out
+    for i, blob in enumerate(blobs):
+        vec = _parse("Vec4", blob)
         out[i] = (vec.x, vec.y, vec.z, vec.w)[:n]
     return out
 
 
+def timestamps(blobs: Sequence[bytes]) -> NDArray[np.int64]:
+    """Nanoseconds of encoded google.protobuf.Timestamp messages (seconds = 1, nanos = 2,
+    both varints), decoded together with numpy: the bytes are split into varints at their
+    last bytes (< 0x80), which alternate key, value within each message."""
+    lengths = np.fromiter(map(len, blobs), np.int64, len(blobs))
+    data = np.frombuffer(b"".join(blobs), np.uint8).astype(np.int64)
+    out = np.zeros(len(blobs), np.int64)
+    if not len(data):
+        return out
+    last = data < 0x80
+    token = np.concatenate([[0], np.cumsum(last)[:-1]])  # varint number of each byte
+    first = np.concatenate([[True], last[:-1]])
+    shift = np.arange(len(data)) - np.maximum.accumulate(np.where(first, np.arange(len(data)), 0))
+    values = np.zeros(int(token[-1]) + 1, np.int64)
+    np.add.at(values, token, (data & 0x7F) << (7 * shift))
+    message = np.repeat(np.arange(len(blobs)), lengths)[np.flatnonzero(first)]
+    if not (last[-1] and np.all(lengths[lengths > 0] >= 2)):
+        raise ValueError("cannot decode google.protobuf.Timestamp: truncated varint")
+    keys, vals, owner = values[0::2], values[1::2], message[0::2]
+    paired = len(keys) == len(vals) and np.all(owner == message[1::2])
+    if not paired or np.any((keys != 8) & (keys != 16)):
+        raise ValueError("cannot decode google.protobuf.Timestamp: unexpected fields")
+    np.add.at(out, owner, np.where(keys == 8, vals * 1_000_000_000, vals))
+    return out
+
+
 def transforms(
-    payloads: Sequence[bytes], times: NDArray[np.int64]
-) -> tuple[NDArray[np.int64], list[str], NDArray[np.float64], NDArray[np.float64]]:
-    """foxglove.FrameTransforms messages logged at `times`: per transform, its message's
-    log time, its child frame, translation (n, 3) and rotation xyzw (n, 4)."""
-    items = _parse("TransformsBatch", _batch(payloads)).items
-    counts = np.fromiter((len(item.transforms) for item in items), np.int64, len(items))
-    flat = [t for item in items for t in item.transforms]
+    joined: bytes, frames: Sequence[str]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """foxglove.FrameTransforms messages laid end to end (so, one message holding all their
+    transforms): per transform, its timestamp (ns), the index of its child frame in
+    `frames` (-1: another), its translation (n, 3) and its rotation xyzw (n, 4)."""
+    flat = _parse("FlatTransforms", joined).transforms
+    names = pa.array([t.child_frame_id for t in flat], pa.string())
+    codes = pc.index_in(names, value_set=pa.array(list(frames), pa.string()))
     return (
-        np.repeat(times, counts),
-        [t.child_frame_id for t in flat],
+        timestamps([t.timestamp for t in flat]),
+        codes.fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int64),
         vectors([t.translation for t in flat], 3),
         vectors([t.rotation for t in flat], 4),
     )
 
 
-def gripper_states(payloads: Sequence[bytes]) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
-    """knotlog.GripperState messages: closed and aperture (m), in order."""
-    items = _parse("GripperStateBatch", _batch(payloads)).items
-    closed = np.fromiter((s.closed for s in items), np.bool_, len(items))
-    aperture = np.fromiter((s.aperture_m for s in items), np.float64, len(items))
+def gripper_states(batch: bytes) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """knotlog.GripperState messages as the items of a repeated field 1 (`Spans.joined`
+    with `as_items`): closed and aperture (m), in order."""
+    items = _parse("GripperStateBatch", batch).items
+    closed = np.array([s.closed for s in items], np.bool_)
+    aperture = np.array([s.aperture_m for s in items], np.float64)
     return closed, aperture
 
 

@@ -12,23 +12,23 @@ complete chunk and marked `recovered`.
 
 from __future__ import annotations
 
-import hashlib
+import contextlib
+import multiprocessing
 import os
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from analysis.index import store
-from analysis.index.mcapfile import McapDamage
+from analysis.index.files import Outcome, Task, episode_files, process
 from analysis.index.progress import FileProgress
-from analysis.index.scan import FileIdentity, scan
-from recorder.exceptions import KnotlogError
-from recorder.log import topics
 from recorder.progress import ProgressMode
 
 DB_NAME = "index.duckdb"
 BATCH_FILES, BATCH_ROWS = 256, 400_000  # a transaction's size, bounding memory
+MIN_FILES_PER_WORKER = 32  # below this, worker processes cost more than they save
 
 
 @dataclass
@@ -42,22 +42,7 @@ class IndexReport:
     unchanged_errors: int = 0  # files known to be damaged, unchanged since
     bytes_read: int = 0
     seconds: float = 0.0
-
-
-def episode_files(roots: Iterable[Path]) -> list[Path]:
-    """The `.mcap` files under these folders (or these files), sorted, each once.
-    `.mcap.partial` files (recordings in progress) are not episode files."""
-    found: dict[Path, Path] = {}
-    for root in roots:
-        if root.is_file():
-            found.setdefault(root.resolve(), root)
-        elif root.is_dir():
-            for path in sorted(root.rglob(f"*{topics.FILE_SUFFIX}")):
-                if path.is_file():
-                    found.setdefault(path.resolve(), path)
-        else:
-            raise KnotlogError(f"no such folder or file: {root}")
-    return sorted(found.values())
+    totals: dict[str, int] = field(default_factory=dict)  # rows per table, at the end
 
 
 def index(
@@ -65,33 +50,41 @@ def index(
     db_path: Path,
     *,
     clouds: bool = False,
+    workers: int = 1,
     progress: ProgressMode = "never",
     warn: Callable[[str], None] = lambda line: None,
 ) -> IndexReport:
+    """Bring the index at `db_path` up to date with the episode files under `roots`."""
     started = time.perf_counter()
     report = IndexReport()
-    files = episode_files(roots)
-    report.files = len(files)
+    paths = episode_files(roots)
+    report.files = len(paths)
     con = store.open_for_writing(db_path)
     try:
         known = store.known_files(con)
-        next_id = store.next_episode_id(con)
-        db_dir = db_path.resolve().parent
-        seen: set[str] = set()
+        tasks = _tasks(paths, known, store.next_episode_id(con), db_path, clouds)
         batch = store.Batch()
-        with FileProgress(len(files), mode=progress) as bar:
-            for path in files:
-                key = Path(os.path.relpath(path.resolve(), db_dir)).as_posix()
-                seen.add(key)
-                old = known.get(key)
-                episode_id = old.episode_id if old and old.episode_id is not None else next_id
-                next_id += episode_id == next_id
-                _one_file(path, key, old, episode_id, clouds, batch, report, warn)
+        with (
+            FileProgress(len(tasks), mode=progress) as bar,
+            _outcomes(tasks, workers) as outcomes,
+            ThreadPoolExecutor(1, thread_name_prefix="index-writer") as writer,
+        ):
+            # A batch is written by a thread (DuckDB works without the GIL) while the next
+            # is read; at most two batches are held.
+            written: Future[None] | None = None
+            for outcome in outcomes:
+                _apply(outcome, batch, report, warn)
                 if len(batch) >= BATCH_FILES or batch.n_rows >= BATCH_ROWS:
-                    store.write(con, batch)
+                    if written is not None:
+                        written.result()
+                    written = writer.submit(store.write, con, batch)
                     batch = store.Batch()
                 bar.advance()
+            if written is not None:
+                written.result()
         store.write(con, batch)
+        seen = {task.key for task in tasks}
+        db_dir = db_path.resolve().parent
         gone = [k for k in known if k not in seen and not (db_dir / k).exists()]
         store.remove(
             con,
@@ -99,74 +92,71 @@ def index(
             [k for k in gone if known[k].episode_id is None],
         )
         report.removed = len(gone)
+        report.totals = store.counts(con)
     finally:
         con.close()
     report.seconds = time.perf_counter() - started
     return report
 
 
-def _one_file(
-    path: Path,
-    key: str,
-    old: store.Known | None,
-    episode_id: int,
-    clouds: bool,
-    batch: store.Batch,
-    report: IndexReport,
-    warn: Callable[[str], None],
-) -> None:
-    try:
-        mtime_ns = path.stat().st_mtime_ns
-        data = path.read_bytes()
-    except OSError as e:
-        _failed(key, "unreadable", f"cannot read: {e.strerror or e}", (0, 0, None), old, batch)
-        report.errors.append((key, "unreadable", f"cannot read: {e.strerror or e}"))
-        warn(f"{path}: cannot read: {e.strerror or e}")
-        return
-    report.bytes_read += len(data)
-    digest = hashlib.sha256(data).hexdigest()
-    if old is not None and (old.size_bytes, old.content_hash) == (len(data), digest):
-        if old.episode_id is None or old.clouds or not clouds:
-            if old.mtime_ns != mtime_ns:
-                batch.mtimes.append((key, mtime_ns))
-            if old.episode_id is None:
-                report.unchanged_errors += 1
-            else:
-                report.skipped += 1
-            return
-    identity = FileIdentity(key, len(data), mtime_ns, digest)
-    try:
-        rows = scan(data, identity, episode_id, clouds=clouds)
-    except McapDamage as e:
-        _failed(key, e.kind, e.message, (len(data), mtime_ns, digest), old, batch)
-        report.errors.append((key, e.kind, e.message))
-        warn(f"{path}: {e.message}")
-        return
-    if old is not None:
-        if old.episode_id is not None:
-            batch.replaced_ids.append(old.episode_id)
+def _tasks(
+    paths: Sequence[Path], known: dict[str, store.Known], next_id: int, db_path: Path, clouds: bool
+) -> list[Task]:
+    db_dir, tasks = db_path.resolve().parent, []
+    for path in paths:
+        key = Path(os.path.relpath(path.resolve(), db_dir)).as_posix()
+        old = known.get(key)
+        if old is not None and old.episode_id is not None:
+            episode_id = old.episode_id
         else:
-            batch.replaced_paths.append(key)
-    batch.add(rows.rows)
-    report.indexed += 1
-    report.recovered += rows.status == "recovered"
+            episode_id, next_id = next_id, next_id + 1
+        tasks.append(Task(path, key, old, episode_id, clouds))
+    return tasks
 
 
-def _failed(
-    key: str,
-    kind: str,
-    why: str,
-    stat: tuple[int, int, str | None],
-    old: store.Known | None,
-    batch: store.Batch,
+@contextlib.contextmanager
+def _outcomes(tasks: Sequence[Task], workers: int) -> Iterator[Iterator[Outcome]]:
+    """`process` of every task, in order: in this process, or in `workers` processes when
+    there are enough files to pay for starting them."""
+    workers = min(workers, len(tasks) // MIN_FILES_PER_WORKER)
+    if workers <= 1:
+        yield map(process, tasks)
+        return
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        yield pool.imap(process, tasks, chunksize=4)
+
+
+def _apply(
+    outcome: Outcome, batch: store.Batch, report: IndexReport, warn: Callable[[str], None]
 ) -> None:
+    task, old = outcome.task, outcome.task.old
+    report.bytes_read += outcome.size_bytes
+    if outcome.skipped and old is not None:
+        if old.mtime_ns != outcome.mtime_ns:
+            batch.mtimes.append((task.key, outcome.mtime_ns))
+        if old.episode_id is None:
+            report.unchanged_errors += 1
+        else:
+            report.skipped += 1
+        return
     if old is not None and old.episode_id is not None:
         batch.replaced_ids.append(old.episode_id)
-    batch.replaced_paths.append(key)
-    batch.errors.append((key, kind, " ".join(why.split()), *stat))
+    if old is not None:
+        batch.replaced_paths.append(task.key)
+    if outcome.rows is not None:
+        batch.add(outcome.rows.rows)
+        report.indexed += 1
+        report.recovered += outcome.rows.status == "recovered"
+    elif outcome.error is not None:
+        why = " ".join(outcome.error.message.split())
+        stat = (outcome.size_bytes, outcome.mtime_ns, outcome.content_hash)
+        batch.errors.append((task.key, outcome.error.kind, why, *stat))
+        report.errors.append((task.key, outcome.error.kind, why))
+        warn(f"{task.path}: {why}")
 
 
-def summary_lines(report: IndexReport, db_path: Path, totals: dict[str, int]) -> list[str]:
+def summary_lines(report: IndexReport, db_path: Path) -> list[str]:
+    totals = report.totals
     rate = report.files / report.seconds if report.seconds else 0.0
     mb_s = report.bytes_read / 1e6 / report.seconds if report.seconds else 0.0
     errors = len(report.errors) + report.unchanged_errors

@@ -20,23 +20,23 @@ import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
-from numpy.typing import NDArray
+
+from analysis.index.errors import DamagedFileError
+from analysis.index.spans import (
+    NO_SPANS,
+    OP_CHANNEL,
+    OP_SCHEMA,
+    Spans,
+    indexed,
+    walk,
+)
 
 MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offset start, crc
 _DATA_END_SIZE = 1 + 8 + 4
-_MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log/publish time
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 0x03, 0x04, 0x05, 0x06, 0x07
-OP_FOOTER, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 0x02, 0x08, 0x0B, 0x0C, 0x0D
-OP_DATA_END = 0x0F
-
-
-class McapDamage(Exception):
-    """What makes a file unreadable: `kind` is one of `tables.ERROR_KINDS`."""
-
-    def __init__(self, kind: str, message: str) -> None:
-        self.kind, self.message = kind, message
-        super().__init__(message)
+OP_FOOTER, OP_CHUNK = 0x02, 0x06
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS = 0x07, 0x08, 0x0B
+OP_METADATA, OP_METADATA_INDEX, OP_DATA_END = 0x0C, 0x0D, 0x0F
 
 
 @dataclass(frozen=True)
@@ -48,25 +48,12 @@ class ChannelInfo:
     schema_encoding: str
 
 
-@dataclass(frozen=True)
-class Spans:
-    """Messages of one channel in one chunk: log times and payload [start, end) offsets."""
-
-    times: NDArray[np.int64]
-    starts: NDArray[np.int64]
-    ends: NDArray[np.int64]
-
-    def payloads(self, data: bytes) -> list[bytes]:
-        return [data[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist(), strict=True)]
-
-
-_NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))
-
-
 @dataclass
 class ChunkRef:
     offset: int  # of the chunk record's content in the file
     message_indexes: dict[int, int] | None  # channel id -> offset of its MessageIndex record
+    records: bytes | None = None  # decompressed, when read while parsing the file
+    walked: dict[int, Spans] | None = None  # every channel's messages, when walked
 
 
 @dataclass
@@ -83,22 +70,23 @@ class McapFile:
     @staticmethod
     def parse(data: bytes) -> McapFile:
         if not data:
-            raise McapDamage("empty", "empty file")
+            raise DamagedFileError("empty", "empty file")
         if data[: len(MAGIC)] != MAGIC:
-            raise McapDamage("not_mcap", "not an MCAP file (no MCAP magic at the start)")
+            raise DamagedFileError("not_mcap", "not an MCAP file (no MCAP magic at the start)")
         try:
             if len(data) >= 2 * len(MAGIC) + _FOOTER_SIZE and data[-len(MAGIC) :] == MAGIC:
                 return _parse_complete(data)
             return _parse_stream(data, complete=False)
-        except McapDamage:
+        except DamagedFileError:
             raise
         except Exception as e:
-            raise McapDamage("corrupt", f"unparsable MCAP records ({type(e).__name__}: {e})") from e
+            why = f"unparsable MCAP records ({type(e).__name__}: {e})"
+            raise DamagedFileError("corrupt", why) from e
 
     # -- building, while parsing ------------------------------------------------------
 
-    def _record(self, op: int, start: int, end: int) -> None:
-        stream = ReadDataStream(io.BytesIO(self.data[start:end]))
+    def _record(self, op: int, start: int, end: int, data: bytes | None = None) -> None:
+        stream = ReadDataStream(io.BytesIO((self.data if data is None else data)[start:end]))
         if op == OP_SCHEMA:
             schema = Schema.read(stream)
             self._schemas[schema.id] = schema
@@ -125,7 +113,7 @@ class McapFile:
             entry = MetadataIndex.read(stream)
             op_found, length = struct.unpack_from("<BQ", self.data, entry.offset)
             if op_found != OP_METADATA:
-                raise McapDamage("corrupt", f"metadata index points at record {op_found:#x}")
+                raise DamagedFileError("corrupt", f"metadata index points at record {op_found:#x}")
             self._record(OP_METADATA, entry.offset + 9, entry.offset + 9 + length)
         elif op == OP_CHUNK:
             self.chunks.append(ChunkRef(start, None))
@@ -134,7 +122,9 @@ class McapFile:
 
     def read_chunk(self, ref: ChunkRef) -> bytes:
         """The chunk's records, decompressed, after checking its CRC."""
-        start, end, size, crc, name_len = struct.unpack_from("<QQQII", self.data, ref.offset)
+        if ref.records is not None:
+            return ref.records
+        _, _, size, crc, name_len = struct.unpack_from("<QQQII", self.data, ref.offset)
         at = ref.offset + 32
         compression = self.data[at : at + name_len].decode()
         (length,) = struct.unpack_from("<Q", self.data, at + name_len)
@@ -144,72 +134,41 @@ class McapFile:
             if compression == "zstd":
                 records = self._decompressor.decompress(raw, max_output_size=size)
             elif compression == "lz4":
-                import lz4.frame
+                import lz4.frame  # type: ignore[import-untyped]
 
                 records = lz4.frame.decompress(raw)
             elif compression == "":
                 records = raw
             else:
-                raise McapDamage("corrupt", f"unknown chunk compression {compression!r}")
+                raise DamagedFileError("corrupt", f"unknown chunk compression {compression!r}")
         except zstandard.ZstdError as e:
-            raise McapDamage("corrupt", f"chunk at byte {ref.offset} does not decompress ({e})")
+            why = f"chunk at byte {ref.offset} does not decompress ({e})"
+            raise DamagedFileError("corrupt", why) from e
         if len(records) != size:
-            raise McapDamage("corrupt", f"chunk at byte {ref.offset} has the wrong size")
+            raise DamagedFileError("corrupt", f"chunk at byte {ref.offset} has the wrong size")
         if crc and zlib.crc32(records) != crc:
-            raise McapDamage("crc", f"CRC mismatch in the chunk at byte {ref.offset}")
+            raise DamagedFileError("crc", f"CRC mismatch in the chunk at byte {ref.offset}")
         return records
 
     def spans(self, ref: ChunkRef, records: bytes, channel_ids: set[int]) -> dict[int, Spans]:
         """The messages of these channels in a chunk (every channel's when the chunk has no
         message index: the chunk is walked record by record then)."""
+        if ref.walked is not None:
+            return ref.walked
         if ref.message_indexes is None:
-            return _walk(records)
+            return walk(records)
         found: dict[int, Spans] = {}
         for channel_id in channel_ids:
             offset = ref.message_indexes.get(channel_id)
             if offset is None:
-                found[channel_id] = _NO_SPANS
+                found[channel_id] = NO_SPANS
                 continue
             op, _, found_id, size = struct.unpack_from("<BQHI", self.data, offset)
             if op != OP_MESSAGE_INDEX or found_id != channel_id:
-                raise McapDamage("corrupt", f"bad message index at byte {offset}")
+                raise DamagedFileError("corrupt", f"bad message index at byte {offset}")
             pairs = np.frombuffer(self.data, "<u8", count=size // 8, offset=offset + 15)
-            found[channel_id] = _indexed_spans(records, pairs.reshape(-1, 2).astype(np.int64))
+            found[channel_id] = indexed(records, pairs.reshape(-1, 2).astype(np.int64))
         return found
-
-
-def _indexed_spans(records: bytes, pairs: NDArray[np.int64]) -> Spans:
-    offsets = pairs[:, 1]
-    array = np.frombuffer(records, np.uint8)
-    if len(offsets) and (offsets.max() + _MESSAGE_HEADER > len(array) or offsets.min() < 0):
-        raise McapDamage("corrupt", "message index points outside its chunk")
-    if not np.all(array[offsets] == OP_MESSAGE):
-        raise McapDamage("corrupt", "message index does not point at messages")
-    lengths = np.ascontiguousarray(array[offsets[:, None] + np.arange(1, 9)]).view("<u8")[:, 0]
-    ends = offsets + 9 + lengths.astype(np.int64)
-    if len(ends) and ends.max() > len(array):
-        raise McapDamage("corrupt", "a message runs past the end of its chunk")
-    return Spans(pairs[:, 0], offsets + _MESSAGE_HEADER, ends)
-
-
-def _walk(records: bytes) -> dict[int, Spans]:
-    found: dict[int, tuple[list[int], list[int], list[int]]] = {}
-    at, size, unpack = 0, len(records), struct.unpack_from
-    while at + 9 <= size:
-        op, length = unpack("<BQ", records, at)
-        if at + 9 + length > size:
-            raise McapDamage("corrupt", "a record runs past the end of its chunk")
-        if op == OP_MESSAGE:
-            channel_id, _, log_time = unpack("<HIQ", records, at + 9)
-            times, starts, ends = found.setdefault(channel_id, ([], [], []))
-            times.append(log_time)
-            starts.append(at + _MESSAGE_HEADER)
-            ends.append(at + 9 + length)
-        at += 9 + length
-    return {
-        channel_id: Spans(*(np.array(column, np.int64) for column in columns))
-        for channel_id, columns in found.items()
-    }
 
 
 def _parse_complete(data: bytes) -> McapFile:
@@ -222,11 +181,11 @@ def _parse_complete(data: bytes) -> McapFile:
     data_end_at = (summary_start or footer_at) - _DATA_END_SIZE
     op, _, data_crc = struct.unpack_from("<BQI", data, data_end_at)
     if op != OP_DATA_END:
-        raise McapDamage("corrupt", "no data end record before the summary")
+        raise DamagedFileError("corrupt", "no data end record before the summary")
     if data_crc and zlib.crc32(data[:data_end_at]) != data_crc:
-        raise McapDamage("crc", "CRC mismatch in the data section")
+        raise DamagedFileError("crc", "CRC mismatch in the data section")
     if summary_crc and zlib.crc32(data[summary_start : footer_at + 25]) != summary_crc:
-        raise McapDamage("crc", "CRC mismatch in the summary section")
+        raise DamagedFileError("crc", "CRC mismatch in the summary section")
     if not summary_start:
         return _parse_stream(data, complete=True)
     file = McapFile(data, complete=True)
@@ -237,11 +196,17 @@ def _parse_complete(data: bytes) -> McapFile:
 
 
 def _parse_stream(data: bytes, *, complete: bool) -> McapFile:
+    """Record by record, without the summary: chunks are read as they come, since the
+    channels (and schemas) may be defined only inside them."""
     file = McapFile(data, complete=complete)
     for op, start, end in _records(data, len(MAGIC), len(data)):
         if op in (OP_DATA_END, OP_FOOTER):
             break
         file._record(op, start, end)
+        if op == OP_CHUNK:
+            ref = file.chunks[-1]
+            ref.records = file.read_chunk(ref)
+            ref.walked = walk(ref.records, file._record)
     return file
 
 

@@ -16,15 +16,17 @@ from recorder.log import topics
 from schemas.generated.knotlog.step_result_pb2 import StepResult
 
 GRIPPERS = tuple(topics.GRIPPER_FRAMES)  # ("left", "right")
-_FRAME_CODES = {frame: code for code, frame in enumerate(topics.GRIPPER_FRAMES.values())}
+_FRAMES = list(topics.GRIPPER_FRAMES.values())  # frame i: GRIPPERS[i]
 
 
 @dataclass(frozen=True)
 class Column:
-    """The messages of one topic: log times and payloads, in the same order."""
+    """The messages of one topic: log times, and the payloads one by one (small topics)
+    or end to end (`McapFile.Spans.joined`, large ones)."""
 
     times: NDArray[np.int64]
     payloads: list[bytes]
+    joined: bytes = b""
 
 
 def from_tuples(table: tables.Table, rows: Sequence[tuple[object, ...]]) -> pa.Table:
@@ -104,14 +106,13 @@ def trajectories(
     states: Mapping[str, Column],
 ) -> pa.Table:
     """One row per gripper pose sample inside a step, with the jaws' state at that time."""
-    times, frames, xyz, quat = decode.transforms(transforms.payloads, transforms.times)
-    codes = np.fromiter((_FRAME_CODES.get(f, -1) for f in frames), np.int64, len(frames))
+    times, codes, xyz, quat = decode.transforms(transforms.joined, _FRAMES)
     closed = np.zeros(len(times), np.bool_)
     aperture = np.full(len(times), np.nan)
     known = np.zeros(len(times), np.bool_)
     for code, gripper in enumerate(GRIPPERS):
         column = states[gripper]
-        state_closed, state_aperture = decode.gripper_states(column.payloads)
+        state_closed, state_aperture = decode.gripper_states(column.joined)
         order = np.argsort(column.times, kind="stable")
         state_times = column.times[order]
         mine = np.flatnonzero(codes == code)

@@ -16,13 +16,14 @@ import pyarrow as pa
 from numpy.typing import NDArray
 
 from analysis.index import decode, rows, tables
-from analysis.index.mcapfile import McapDamage, McapFile, Spans
+from analysis.index.errors import DamagedFileError
+from analysis.index.mcapfile import McapFile
+from analysis.index.spans import Spans
 from recorder.log import topics
 from schemas import SCHEMA_VERSION
 from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
 from schemas.generated.knotlog.step_result_pb2 import StepResult
 
-_GRIPPERS = tuple(topics.GRIPPER_FRAMES)  # ("left", "right"): trajectories.gripper codes
 _SMALL_TOPICS = (
     topics.STEP_RESULT,
     topics.EPISODE_INFO,
@@ -49,31 +50,36 @@ class EpisodeRows:
 def scan(
     data: bytes, identity: FileIdentity, episode_id: int, *, clouds: bool = False
 ) -> EpisodeRows:
-    """The rows of one episode file's content; raises `McapDamage` when it has none."""
+    """The rows of one episode file's content; raises `DamagedFileError` when it has none."""
     file = McapFile.parse(data)
     meta = file.metadata.get(topics.METADATA_NAME)
     by_topic = {channel.topic: channel for channel in file.channels.values()}
     step_channel = by_topic.get(topics.STEP_RESULT.name)
-    if meta is None or step_channel is None or step_channel.schema_name != StepResult.DESCRIPTOR.full_name:
+    step_schema = step_channel.schema_name if step_channel is not None else None
+    if meta is None or step_schema != StepResult.DESCRIPTOR.full_name:
         if not file.complete and not file.chunks:
-            raise McapDamage("truncated", "cut short before its first complete chunk")
+            raise DamagedFileError("truncated", "cut short before its first complete chunk")
         described = ", ".join(f"{c.topic} ({c.schema_name or '-'})" for c in by_topic.values())
-        raise McapDamage(
+        raise DamagedFileError(
             "not_knotlog",
             f"MCAP file that is not a knotlog episode (no {topics.METADATA_NAME!r} metadata "
             f"and {topics.STEP_RESULT.name} channel; channels: {described or 'none'})",
         )
     version = meta.get("schema_version", "")
     if version != str(SCHEMA_VERSION):
-        raise McapDamage(
-            "schema_version", f"knotlog schema version {version or '?'}, this index reads {SCHEMA_VERSION}"
+        raise DamagedFileError(
+            "schema_version",
+            f"knotlog schema version {version or '?'}, this index reads {SCHEMA_VERSION}",
         )
     if file.statistics is None:
         for ref in file.chunks:
             ref.message_indexes = None  # count every channel's messages by walking
     wanted = {t.name: by_topic[t.name].id for t in _SMALL_TOPICS if t.name in by_topic}
     scene_id = wanted.get(topics.SCENE_POINTS.name, -1)
-    payloads: dict[int, list[bytes]] = defaultdict(list)
+    transforms_id = wanted.get(topics.GRIPPER_TRANSFORMS.name, -1)
+    states_ids = {wanted.get(t.name, -1) for t in topics.GRIPPER_STATES.values()}
+    payloads: dict[int, list[bytes]] = defaultdict(list)  # small topics: message by message
+    joined: dict[int, list[bytes]] = defaultdict(list)  # large ones: end to end, per chunk
     times: dict[int, list[NDArray[np.int64]]] = defaultdict(list)
     counts: dict[int, int] = defaultdict(int)
     scene_sizes: list[int] = []
@@ -84,15 +90,18 @@ def scan(
             if channel_id not in wanted.values():
                 continue
             times[channel_id].append(spans.times)
+            if channel_id == transforms_id or channel_id in states_ids:
+                items = channel_id in states_ids
+                joined[channel_id].append(spans.joined(records, as_items=items))
+            elif channel_id != scene_id or clouds:
+                payloads[channel_id].extend(spans.payloads(records))
             if channel_id == scene_id:
                 scene_sizes.extend(_cloud_sizes(spans, records))
-            if channel_id != scene_id or clouds:
-                payloads[channel_id].extend(spans.payloads(records))
 
     def column(topic: topics.Topic) -> rows.Column:
         channel_id = wanted.get(topic.name, -1)
-        joined = np.concatenate(times[channel_id]) if times[channel_id] else np.zeros(0, np.int64)
-        return rows.Column(joined, payloads[channel_id])
+        stamps = np.concatenate(times[channel_id]) if times[channel_id] else np.zeros(0, np.int64)
+        return rows.Column(stamps, payloads[channel_id], b"".join(joined[channel_id]))
 
     try:
         results = sorted(
@@ -108,7 +117,7 @@ def scan(
             results, episode_id, column(topics.GRIPPER_TRANSFORMS), states
         )
     except ValueError as e:  # includes protobuf's DecodeError
-        raise McapDamage("corrupt", f"undecodable message ({e})") from e
+        raise DamagedFileError("corrupt", f"undecodable message ({e})") from e
     if file.statistics is not None:
         counts = defaultdict(int, file.statistics.channel_message_counts)
         n_messages, start, end = (
@@ -144,6 +153,8 @@ def scan(
         "knot_tied": knot,
         "clouds": clouds,
         "episode_settings": meta.get("episode_settings"),
+        "camera_intrinsics": meta.get("camera_intrinsics"),
+        "camera_pose": meta.get("camera_pose"),
     }
     channel_rows = [
         (episode_id, c.topic, c.schema_name, c.schema_encoding, c.message_encoding, counts[c.id])

@@ -61,6 +61,15 @@ def open_for_writing(path: Path) -> duckdb.DuckDBPyConnection:
     except (duckdb.Error, OSError) as e:
         raise KnotlogError(f"cannot open the index {path}: {_one_line(e)}") from e
     con.execute("BEGIN")
+    con.execute(tables.INDEX_INFO_DDL)
+    found = con.execute("SELECT value FROM index_info WHERE key = 'format'").fetchall()
+    if found != [(tables.INDEX_FORMAT,)]:  # new, or of another format: (re)built
+        for name in views.VIEWS:
+            con.execute(f"DROP VIEW IF EXISTS {name}")
+        for table in tables.ALL_TABLES:
+            con.execute(f"DROP TABLE IF EXISTS {table.name}")
+        con.execute("DELETE FROM index_info")
+        con.execute("INSERT INTO index_info VALUES ('format', ?)", [tables.INDEX_FORMAT])
     for table in tables.ALL_TABLES:
         con.execute(table.ddl())
     for statement in views.create_statements():

@@ -59,6 +59,8 @@ EPISODES = _table(
     ("knot_tied", pa.bool_(), "BOOLEAN"),
     ("clouds", pa.bool_(), "BOOLEAN NOT NULL"),
     ("episode_settings", pa.string(), "VARCHAR"),
+    ("camera_intrinsics", pa.string(), "VARCHAR"),
+    ("camera_pose", pa.string(), "VARCHAR"),
 )
 
 STEPS = _table(
@@ -116,6 +118,11 @@ INDEX_ERRORS = _table(
     ("mtime_ns", pa.int64(), "BIGINT NOT NULL"),
     ("content_hash", pa.string(), "VARCHAR"),
 )
+
+# The layout of the index's tables and the way files are read into them: an index of
+# another format is rebuilt from the files on the next `knotlog index`.
+INDEX_FORMAT = "1"
+INDEX_INFO_DDL = "CREATE TABLE IF NOT EXISTS index_info (key VARCHAR NOT NULL, value VARCHAR)"
 
 # Tables of an episode's rows, children first (the order rows are deleted in).
 EPISODE_TABLES: tuple[Table, ...] = (STEPS, TRAJECTORIES, CHANNELS, CLOUDS, EPISODES)

@@ -1,0 +1,109 @@
+"""The analysis package's commands, `knotlog index` and `knotlog query`, added to the
+`knotlog` program through `recorder.cli.COMMAND_MODULES`.
+
+Top-level imports stay light: DuckDB, Arrow and the indexer load when a command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from recorder.cli import PROG, Command, positive_int
+from recorder.progress import add_progress_argument
+
+DEFAULT_LOGDIR = "logs/default"
+DB_NAME = "index.duckdb"
+DEFAULT_QUERY_DB = f"{DEFAULT_LOGDIR}/{DB_NAME}"
+
+
+def _warn(line: str) -> None:
+    print(f"{PROG}: warning: {' '.join(line.split())}", file=sys.stderr, flush=True)
+
+
+def add_index_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "logdirs",
+        nargs="*",
+        metavar="LOGDIR",
+        help=f"folders searched recursively for .mcap files, or files (default: {DEFAULT_LOGDIR})",
+    )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        metavar="FILE",
+        help=f"the index database (default: <first LOGDIR>/{DB_NAME})",
+    )
+    parser.add_argument(
+        "--clouds",
+        action="store_true",
+        help="also store each step's scene cloud as points (the clouds table)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="processes reading files (used from 64 files on; default: 1)",
+    )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit with status 1 when any file could not be indexed",
+    )
+    add_progress_argument(parser)
+
+
+def run_index(args: argparse.Namespace) -> int:
+    from analysis.index import indexer
+
+    roots = [Path(p) for p in args.logdirs] or [Path(DEFAULT_LOGDIR)]
+    db_path: Path = args.db or (roots[0] if not roots[0].is_file() else roots[0].parent) / DB_NAME
+    report = indexer.index(roots, db_path, clouds=args.clouds, progress=args.progress, warn=_warn)
+    print("\n".join(indexer.summary_lines(report, db_path)), flush=True)
+    failed = len(report.errors) + report.unchanged_errors
+    return 1 if args.strict and failed else 0
+
+
+def add_query_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("sql", metavar="SQL", help="SQL to run (statements that only read)")
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=Path(DEFAULT_QUERY_DB),
+        metavar="FILE",
+        help=f"the index database (default: {DEFAULT_QUERY_DB})",
+    )
+    parser.add_argument("--format", choices=("table", "csv", "json"), default="table")
+
+
+def run_query(args: argparse.Namespace) -> int:
+    from analysis import query
+
+    con = query.connect(args.db)
+    try:
+        names, rows = query.run(con, args.sql)
+    except query.SqlError as e:
+        print(f"{PROG}: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    finally:
+        con.close()
+    query.write(names, rows, args.format)
+    return 0
+
+
+COMMANDS: list[Command] = [
+    Command(
+        "index",
+        "index episode files into a DuckDB database, incrementally",
+        add_index_arguments,
+        run_index,
+    ),
+    Command(
+        "query",
+        "run read-only SQL on the index and print the result",
+        add_query_arguments,
+        run_query,
+    ),
+]

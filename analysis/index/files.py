@@ -1,0 +1,83 @@
+"""The episode files of a run, and what indexing one of them comes to (`process`), done
+in the main process or in a worker: read it, hash it, decide whether it changed, scan it.
+
+`process` is a plain function of picklable values, so `multiprocessing` can run it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from analysis.index.errors import DamagedFileError
+from analysis.index.scan import EpisodeRows, FileIdentity, scan
+from analysis.index.store import Known
+from recorder.exceptions import KnotlogError
+from recorder.log import topics
+
+
+def episode_files(roots: Iterable[Path]) -> list[Path]:
+    """The `.mcap` files under these folders (or these files), sorted, each once.
+    `.mcap.partial` files (recordings in progress) are not episode files."""
+    found: dict[Path, Path] = {}
+    for root in roots:
+        if root.is_file():
+            found.setdefault(root.resolve(), root)
+        elif root.is_dir():
+            for path in sorted(root.rglob(f"*{topics.FILE_SUFFIX}")):
+                if path.is_file():
+                    found.setdefault(path.resolve(), path)
+        else:
+            raise KnotlogError(f"no such folder or file: {root}")
+    return sorted(found.values())
+
+
+@dataclass(frozen=True)
+class Task:
+    path: Path
+    key: str  # the path as the index stores it
+    old: Known | None  # what the index holds for it
+    episode_id: int  # its id if it gets episode rows
+    clouds: bool
+
+
+@dataclass(frozen=True)
+class Outcome:
+    task: Task
+    size_bytes: int
+    mtime_ns: int
+    content_hash: str | None
+    rows: EpisodeRows | None = None  # indexed
+    error: DamagedFileError | None = None  # could not be indexed
+    # neither: unchanged (skipped)
+
+    @property
+    def skipped(self) -> bool:
+        return self.rows is None and self.error is None
+
+
+def unchanged(old: Known | None, size: int, digest: str, clouds: bool) -> bool:
+    """The index already holds this content, and what was asked of it (`--clouds`)."""
+    if old is None or (old.size_bytes, old.content_hash) != (size, digest):
+        return False
+    return old.episode_id is None or old.clouds or not clouds
+
+
+def process(task: Task) -> Outcome:
+    try:
+        mtime_ns = task.path.stat().st_mtime_ns
+        data = task.path.read_bytes()
+    except OSError as e:
+        why = DamagedFileError("unreadable", f"cannot read: {e.strerror or e}")
+        return Outcome(task, 0, 0, None, error=why)
+    digest = hashlib.sha256(data).hexdigest()
+    if unchanged(task.old, len(data), digest, task.clouds):
+        return Outcome(task, len(data), mtime_ns, digest)
+    identity = FileIdentity(task.key, len(data), mtime_ns, digest)
+    try:
+        rows = scan(data, identity, task.episode_id, clouds=task.clouds)
+    except DamagedFileError as e:
+        return Outcome(task, len(data), mtime_ns, digest, error=e)
+    return Outcome(task, len(data), mtime_ns, digest, rows=rows)

@@ -1,0 +1,103 @@
+"""Where a chunk's messages lie: per channel, their log times and payload offsets in
+the decompressed chunk, from the chunk's message index (`indexed`) or by walking its
+records (`walk`), and their payloads gathered end to end (`Spans.joined`)."""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.index.errors import DamagedFileError
+
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log/publish time
+Definition = Callable[[int, int, int, bytes], None]  # (opcode, start, end, records)
+
+
+@dataclass(frozen=True)
+class Spans:
+    """Messages of one channel in one chunk: log times and payload [start, end) offsets."""
+
+    times: NDArray[np.int64]
+    starts: NDArray[np.int64]
+    ends: NDArray[np.int64]
+
+    def payloads(self, data: bytes) -> list[bytes]:
+        return [data[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist(), strict=True)]
+
+    def joined(self, data: bytes, *, as_items: bool) -> bytes:
+        """The payloads end to end, each one (`as_items`) prefixed by the key and length
+        of a field 1 of wire type 2: the encoding of a message whose repeated field 1
+        holds them. Built with numpy in a few passes, however many messages there are."""
+        if not as_items:  # slices are the fastest gather of long runs
+            return b"".join(self.payloads(data))
+        lengths = self.ends - self.starts
+        if not len(lengths):
+            return b""
+        # bytes of each length as a varint (5: up to 32 GiB, more than any chunk)
+        widths = 1 + (lengths >= 1 << 7) + (lengths >= 1 << 14) + (lengths >= 1 << 21)
+        widths += lengths >= 1 << 28
+        heads = widths + 1
+        segment = heads + lengths
+        seg_start = np.cumsum(segment) - segment
+        out = np.empty(int(segment.sum()), np.uint8)
+        out[seg_start] = 0x0A
+        for j in range(int(widths.max())):
+            has = widths > j
+            byte = (lengths[has] >> (7 * j)) & 0x7F | np.where(widths[has] > j + 1, 0x80, 0)
+            out[seg_start[has] + 1 + j] = byte
+        source = np.frombuffer(data, np.uint8)
+        before = np.cumsum(lengths) - lengths  # payload bytes before each message's
+        step = np.arange(int(lengths.sum()))
+        out[np.repeat(seg_start + heads - before, lengths) + step] = source[
+            np.repeat(self.starts - before, lengths) + step
+        ]
+        return out.tobytes()
+
+
+_NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))
+
+
+NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))
+
+
+def indexed(records: bytes, pairs: NDArray[np.int64]) -> Spans:
+    offsets = pairs[:, 1]
+    array = np.frombuffer(records, np.uint8)
+    if len(offsets) and (offsets.max() + MESSAGE_HEADER > len(array) or offsets.min() < 0):
+        raise DamagedFileError("corrupt", "message index points outside its chunk")
+    if not np.all(array[offsets] == OP_MESSAGE):
+        raise DamagedFileError("corrupt", "message index does not point at messages")
+    lengths = np.ascontiguousarray(array[offsets[:, None] + np.arange(1, 9)]).view("<u8")[:, 0]
+    ends = offsets + 9 + lengths.astype(np.int64)
+    if len(ends) and ends.max() > len(array):
+        raise DamagedFileError("corrupt", "a message runs past the end of its chunk")
+    return Spans(pairs[:, 0], offsets + MESSAGE_HEADER, ends)
+
+
+def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, Spans]:
+    """Every channel's messages in a chunk; its schema and channel records go to
+    `on_definition(opcode, start, end, records)`."""
+    found: dict[int, tuple[list[int], list[int], list[int]]] = {}
+    at, size, unpack = 0, len(records), struct.unpack_from
+    while at + 9 <= size:
+        op, length = unpack("<BQ", records, at)
+        if at + 9 + length > size:
+            raise DamagedFileError("corrupt", "a record runs past the end of its chunk")
+        if op == OP_MESSAGE:
+            channel_id, _, log_time = unpack("<HIQ", records, at + 9)
+            times, starts, ends = found.setdefault(channel_id, ([], [], []))
+            times.append(log_time)
+            starts.append(at + MESSAGE_HEADER)
+            ends.append(at + 9 + length)
+        elif op in (OP_SCHEMA, OP_CHANNEL) and on_definition is not None:
+            on_definition(op, at + 9, at + 9 + length, records)
+        at += 9 + length
+    return {
+        channel_id: Spans(*(np.array(column, np.int64) for column in columns))
+        for channel_id, columns in found.items()
+    }

@@ -1,0 +1,104 @@
+"""Helpers of the index tests: copies of the session's recording, `knotlog` run in this
+process, and what the recorded files hold, read with nothing but the mcap library and
+the message classes (not with the indexer's code)."""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import duckdb
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+from mcap.reader import make_reader
+
+from recorder.cli import main
+from schemas.generated.knotlog.step_result_pb2 import StepResult
+
+
+@dataclass
+class Run:
+    code: int
+    out: str
+    err: str
+
+
+def knotlog(capsys: pytest.CaptureFixture[str], *args: str) -> Run:
+    capsys.readouterr()
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return Run(code, captured.out, captured.err)
+
+
+def copy_episodes(source: Path, target: Path, count: int | None = None) -> list[Path]:
+    """The recording's episode files copied into `target` (`count` of them, cycling
+    through the originals under new names when more are asked for)."""
+    originals = sorted(source.glob("episode-*.mcap"))
+    target.mkdir(parents=True, exist_ok=True)
+    out = []
+    for i in range(len(originals) if count is None else count):
+        path = target / (originals[i].name if count is None else f"episode-{i}.mcap")
+        shutil.copyfile(originals[i % len(originals)], path)
+        out.append(path)
+    return out
+
+
+@dataclass
+class Recorded:
+    seed: int
+    steps: list[StepResult]
+    transforms: int  # gripper pose samples
+    first_pose: tuple[float, float, float]
+    channels: dict[str, int]  # topic -> messages
+    clouds: list[np.ndarray]
+
+
+def recorded(path: Path) -> Recorded:
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        counts = summary.statistics.channel_message_counts
+        channels = {c.topic: counts.get(i, 0) for i, c in summary.channels.items()}
+        meta = next(m for m in reader.iter_metadata() if m.name == "episode")
+        steps, transforms, first, clouds = [], 0, None, []
+        for _, channel, message in reader.iter_messages():
+            if channel.topic == "/step/result":
+                steps.append(StepResult.FromString(message.data))
+            elif channel.topic == "/tf/grippers":
+                tfs = FrameTransforms.FromString(message.data).transforms
+                transforms += len(tfs)
+                if first is None:
+                    t = tfs[0].translation
+                    first = (t.x, t.y, t.z)
+            elif channel.topic == "/camera/points":
+                cloud = PointCloud.FromString(message.data)
+                clouds.append(np.frombuffer(cloud.data, "<f4").reshape(-1, 3))
+    assert first is not None
+    return Recorded(int(meta.metadata["seed"]), steps, transforms, first, channels, clouds)
+
+
+def rows(db: Path, sql: str) -> list[tuple[Any, ...]]:
+    con = duckdb.connect(str(db), read_only=True)
+    try:
+        return con.execute(sql).fetchall()
+    finally:
+        con.close()
+
+
+def snapshot(db: Path) -> dict[str, list[tuple[Any, ...]]]:
+    """Every table's rows, sorted."""
+    names = (
+        "episodes",
+        "steps",
+        "trajectories",
+        "channels",
+        "clouds",
+        "index_errors",
+        "index_info",
+    )
+    return {name: sorted(rows(db, f"SELECT * FROM {name}"), key=repr) for name in names}
