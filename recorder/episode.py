@@ -61,12 +61,12 @@ class _Eyes:
         return scene, (frame if images else None)
 
 
-def _next_primitive(progress: int, perceived: Topology) -> int | None:
+def _next_primitive(progress: int, last_failed: bool, perceived: Topology) -> int | None:
     """The primitive to try next, or None when the rope is in no state a primitive starts
-    from: the sequence moves on after a success and retries after a failure while the rope
-    shows the crossings that primitive starts from; a rope seen with no crossing left
-    starts over from `straighten`."""
-    if perceived.n_crossings == SEQUENCE[progress].crossings_expected:
+    from. The sequence moves on after a success. After a failure it retries while the rope
+    shows the crossings that primitive starts from, starts over from `straighten` when the
+    rope shows no crossing, and gives up otherwise."""
+    if not last_failed or perceived.n_crossings == SEQUENCE[progress].crossings_expected:
         return progress
     if perceived.n_crossings == 0:
         return 0
@@ -87,7 +87,7 @@ def run_episode(
         world.settle()
         eyes = _Eyes(cam.Camera.overhead(), settings, camera_rng)
         standing_link: int | None = None
-        progress, failures = 0, 0
+        progress, failures, last_failed = 0, 0, False
         for step in range(settings.max_steps):
             start_ns = world.time_ns
             try:
@@ -99,7 +99,7 @@ def run_episode(
                 d0 = np.linalg.norm(links[0, :2] - scene.rope.ends_in_world[0, :2])
                 d1 = np.linalg.norm(links[-1, :2] - scene.rope.ends_in_world[0, :2])
                 standing_link = 0 if d0 <= d1 else -1
-            index = _next_primitive(progress, scene.topology)
+            index = _next_primitive(progress, last_failed, scene.topology)
             if index is None:
                 return  # tangled in a way no primitive starts from: the episode ends here
             primitive = SEQUENCE[index]
@@ -135,6 +135,7 @@ def run_episode(
                 rgb=frame.rgb if frame is not None else None,
                 depth_m=frame.depth_m if frame is not None else None,
             )
+            last_failed = not outcome.success
             if outcome.success:
                 progress = index + 1
                 if progress == len(SEQUENCE):

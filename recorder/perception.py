@@ -45,6 +45,9 @@ class RopeEstimate:
 
     skeleton_in_world: Array  # (K, 3), ~1 cm apart
     length_m: float
+    # Fraction of the rope's footprint within a radius (+3 mm) of the skeleton: well
+    # below 1 means part of what was seen is not explained (a tangle it could not read).
+    coverage: float = 1.0
 
     def __post_init__(self) -> None:
         pts = np.array(self.skeleton_in_world, dtype=np.float64)
@@ -87,7 +90,7 @@ class RopeEstimate:
         return float((self._arc[i] + t[i] * (self._arc[i + 1] - self._arc[i])) / self._arc[-1])
 
     def reversed(self) -> RopeEstimate:
-        return RopeEstimate(self.skeleton_in_world[::-1].copy(), self.length_m)
+        return RopeEstimate(self.skeleton_in_world[::-1].copy(), self.length_m, self.coverage)
 
 
 def estimate_rope(
@@ -103,7 +106,8 @@ def estimate_rope(
 
     Points above `max_height_m` (grippers lifted away) are ignored. The first skeleton
     point is the end with the smaller x (then y), so the order does not flip between
-    calls on similar clouds. Raises RopeNotFound if no rope-like cluster is present.
+    calls on similar clouds. Raises RopeNotFound if no rope-like cluster is present; a
+    low `coverage` on the result means a tangle it could only partly read.
     """
     pts = np.asarray(points_in_world, dtype=np.float64).reshape(-1, 3)
     pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] <= max_height_m)]
@@ -125,7 +129,8 @@ def estimate_rope(
     skeleton = _resample(np.column_stack([path, _heights(path, kind, pts)]), spacing_m)
     if tuple(skeleton[-1, :2]) < tuple(skeleton[0, :2]):
         skeleton = skeleton[::-1]
-    return RopeEstimate(skeleton, _arc_length(skeleton))
+    gap, _ = cKDTree(path).query(flat[:, :2], distance_upper_bound=rope_radius_m + 0.003)
+    return RopeEstimate(skeleton, _arc_length(skeleton), float(np.mean(np.isfinite(gap))))
 
 
 # --- ordering ----------------------------------------------------------------------------

@@ -177,6 +177,7 @@ def assert_follows(est: RopeEstimate, centre: Points) -> None:
     assert est.length_m == pytest.approx(s[-1], rel=0.05)
     spacing = np.linalg.norm(np.diff(skeleton, axis=0), axis=1)
     assert np.all((spacing > 0.005) & (spacing < 0.015))
+    assert est.coverage > 0.95
 
 
 MOTIONS = [(0.0, (0.0, 0.0)), (2.2, (0.12, -0.05)), (4.1, (-0.08, 0.1))]
@@ -224,7 +225,7 @@ def test_straight_rope_skeleton_and_helpers() -> None:
     assert est.fraction_of([0.2, 0.0, 0.01]) == pytest.approx((0.2 + 0.45) / 0.9, abs=0.02)
     back = est.reversed()
     np.testing.assert_allclose(back.skeleton_in_world, est.skeleton_in_world[::-1])
-    assert back.length_m == est.length_m
+    assert (back.length_m, back.coverage) == (est.length_m, est.coverage)
     np.testing.assert_allclose(back.tangent_at(0.3), [-1.0, 0.0, 0.0], atol=0.05)
     assert back.fraction_of([0.2, 0.0, 0.01]) == pytest.approx(1 - est.fraction_of([0.2, 0, 0.01]))
     assert not est.skeleton_in_world.flags.writeable
@@ -267,6 +268,16 @@ def test_no_rope_raises() -> None:
         estimate_rope(blob)  # plenty of points, but nothing rope-like in length
     with pytest.raises(RopeNotFound):
         estimate_rope(np.random.default_rng(2).uniform([0, 0, 0.1], [0.5, 0.5, 0.2], (500, 3)))
+
+
+def test_coverage_reports_what_the_skeleton_misses() -> None:
+    centre = make_centreline(*SHAPES["straight"])
+    cloud = visible_cloud(centre)
+    # A T: a second piece butting onto the rope's middle. One rope cannot explain both.
+    other = visible_cloud(rigid(centre, math.pi / 2, (0.0, 0.46)))
+    est = estimate_rope(np.vstack([cloud, other[other[:, 1] < 0.3]]))
+    assert est.coverage < 0.85
+    assert estimate_rope(cloud).coverage > 0.99
 
 
 def test_rope_estimate_validates_its_skeleton() -> None:
