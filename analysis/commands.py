@@ -1,14 +1,17 @@
-"""The analysis package's commands, `knotlog index` and `knotlog query`, added to the
-`knotlog` program through `recorder.cli.COMMAND_MODULES`.
+"""The analysis package's commands, `knotlog index`, `knotlog query` and `knotlog
+features`, added to the `knotlog` program through `recorder.cli.COMMAND_MODULES`.
 
-Top-level imports stay light: DuckDB, Arrow and the indexer load when a command runs.
+Top-level imports stay light: DuckDB, Arrow, the indexer and the feature code load when a
+command runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from recorder.cli import PROG, Command, positive_int
 from recorder.progress import add_progress_argument
@@ -93,6 +96,73 @@ def run_query(args: argparse.Namespace) -> int:
     return 0
 
 
+KIND_NAMES = ("tsc", "vfh", "traj")
+
+
+def _kinds(text: str) -> list[str]:
+    kinds = [k.strip() for k in text.split(",") if k.strip()]
+    unknown = [k for k in kinds if k not in KIND_NAMES]
+    if unknown or not kinds:
+        raise argparse.ArgumentTypeError(
+            f"unknown feature kind {', '.join(unknown) or '(none)'}; choose from "
+            + ",".join(KIND_NAMES)
+        )
+    return list(dict.fromkeys(kinds))
+
+
+def _param(text: str) -> tuple[str, str, Any]:
+    name, sep, value = text.partition("=")
+    kind, dot, param = name.partition(".")
+    if not sep or not dot or kind not in KIND_NAMES or not param:
+        raise argparse.ArgumentTypeError(
+            f"expected KIND.NAME=VALUE (KIND tsc, vfh or traj): {text!r}"
+        )
+    try:
+        parsed = json.loads(value)
+    except json.JSONDecodeError:
+        parsed = value  # a bare string, e.g. tsc.pooling=max
+    return kind, param, parsed
+
+
+def add_features_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=Path(DEFAULT_QUERY_DB),
+        metavar="FILE",
+        help=f"the index database (default: {DEFAULT_QUERY_DB})",
+    )
+    parser.add_argument(
+        "--kind",
+        type=_kinds,
+        default=list(KIND_NAMES),
+        metavar="KINDS",
+        help="comma-separated feature sets: tsc, vfh, traj (default: all three)",
+    )
+    parser.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="KIND.NAME=VALUE",
+        help="a transformer parameter, VALUE as JSON (e.g. tsc.T=5, tsc.pooling=max); repeatable",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="processes computing features, one episode at a time each (default: 1)",
+    )
+    add_progress_argument(parser)
+
+
+def run_features(args: argparse.Namespace) -> int:
+    from analysis.features.command import run_features as run
+
+    return run(args)
+
+
 COMMANDS: list[Command] = [
     Command(
         "index",
@@ -105,5 +175,11 @@ COMMANDS: list[Command] = [
         "run read-only SQL on the index and print the result",
         add_query_arguments,
         run_query,
+    ),
+    Command(
+        "features",
+        "compute every indexed step's features (TSC, VFH baseline, trajectory) into the index",
+        add_features_arguments,
+        run_features,
     ),
 ]

@@ -1,17 +1,29 @@
-"""Feature benchmarks: TSC time per step at the defaults, and VFH against PCL's tool.
+"""Feature benchmarks: TSC time per step at the defaults, VFH against PCL's tool, and
+`knotlog features` throughput.
 
 `python -m bench.features` (part of `just bench`). Synthetic steps (analysis.features.
 synthetic): a ~1,000-point rope cloud, a 1.5 s trajectory at 60 Hz per gripper. The VFH
 comparison runs `vfh` and `pcl_vfh_estimation` on the same 50,000-point cloud in this run;
 PCL's figure is its whole process (start, read the ASCII PCD, compute, write), which is
 what replacing it saves, with the compute time the tool itself reports alongside.
+`knotlog features` runs on real recordings: 3 episodes of at most 3 steps recorded into a
+temporary folder, copied to 12 files (36 steps at most), indexed with and without
+`--clouds`; each case is a fresh index's features computed by one `knotlog features`
+process, timed whole (start-up and imports included) and as the command reports it
+(loading, computing and writing), then a second run that finds nothing to compute.
 """
 
 from __future__ import annotations
 
+import re
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +38,9 @@ from analysis.features.base import StepFeatures
 from analysis.features.pcl import pcl_vfh, vfh_tool
 from analysis.features.synthetic import rope_cloud, synthetic_step
 
+REPO = Path(__file__).resolve().parents[1]
 TSC_TARGET_MS = 10.0
+COMMAND_FILES = 12
 N_STEPS = 40
 REPEATS = 5
 
@@ -96,9 +110,67 @@ def bench_vfh(n_points: int = 50_000) -> None:
           f"{'met' if ours_s <= pcl_s else 'MISSED'}")  # fmt: skip
 
 
+def _knotlog(*args: str) -> str:
+    done = subprocess.run(
+        [sys.executable, "-m", "recorder.cli", *args, "--progress", "never"],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return done.stdout
+
+
+def _indexed(sources: list[Path], folder: Path, clouds: bool) -> Path:
+    folder.mkdir(parents=True)
+    for i in range(COMMAND_FILES):
+        shutil.copyfile(sources[i % len(sources)], folder / f"episode-{i}.mcap")
+    _knotlog("index", str(folder), *(["--clouds"] if clouds else []))
+    return folder / "index.duckdb"
+
+
+def bench_command() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        _knotlog("record", "--out", str(root / "src"), "--episodes", "3", "--max-steps", "3")
+        sources = sorted((root / "src").glob("episode-*.mcap"))
+        cases = [
+            ("tsc", 1, False),
+            ("vfh", 1, False),
+            ("traj", 1, False),
+            ("tsc,vfh,traj", 1, False),
+            ("tsc,vfh,traj", 2, False),
+            ("tsc,vfh,traj", 1, True),
+        ]
+        n_steps = 0
+        lines = []
+        for n, (kinds, workers, clouds) in enumerate(cases):
+            db = _indexed(sources, root / f"case{n}", clouds)
+            args = ("features", "--db", str(db), "--kind", kinds, "--workers", str(workers))
+            start = time.perf_counter()
+            out = _knotlog(*args)
+            wall_s = time.perf_counter() - start
+            n_steps = int(re.findall(r"^steps\s+(\d+)", out, re.M)[0])
+            reported = re.findall(r"^steps/s\s+(\S+)", out, re.M)[0]
+            start = time.perf_counter()
+            again = _knotlog(*args)
+            again_s = time.perf_counter() - start
+            assert re.search(r"^computed\s+0 ", again, re.M), again
+            source = "index clouds table" if clouds else "MCAP files"
+            cells = [kinds, str(workers), source, f"{wall_s:.2f}", f"{n_steps / wall_s:.1f}"]
+            lines.append(_row([*cells, reported, f"{again_s:.2f}"]))
+    print(f"`knotlog features` on {COMMAND_FILES} recorded episodes ({n_steps} steps)\n")
+    print(_row(["--kind", "--workers", "clouds from", "process s", "steps/s (process)",
+                "steps/s (command)", "re-run s (0 computed)"]))  # fmt: skip
+    print(_row(["---", "---:", "---", "---:", "---:", "---:", "---:"]))
+    print("\n".join(lines))
+    print()
+
+
 def main() -> None:
     bench_steps()
     bench_vfh()
+    bench_command()
 
 
 if __name__ == "__main__":
