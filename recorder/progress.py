@@ -177,3 +177,54 @@ class StepProgress:
         if self._progress is not None and self._task is not None:
             done = self.tally.episodes if self._by_episodes else self.tally.steps
             self._progress.update(self._task, completed=done, detail=self._detail())
+
+
+class CountProgress:
+    """A bar of items done and items/s on stderr, for `index` (files) and `features`
+    (steps); lines written to stderr while it shows are printed above it."""
+
+    def __init__(self, total: int, *, label: str, unit: str, mode: ProgressMode = "auto") -> None:
+        self.total, self.done, self.label, self.unit = total, 0, label, unit
+        self._started = time.perf_counter()
+        self._forced = mode == "always"
+        self._enabled = self._forced or (mode == "auto" and sys.stderr.isatty())
+        self._progress: Progress | None = None
+        self._task: TaskID | None = None
+
+    def __enter__(self) -> CountProgress:
+        if self._enabled:
+            self._progress = Progress(
+                TextColumn(self.label),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn(self.unit + " · {task.fields[rate]}"),
+                console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
+                transient=True,
+                redirect_stderr=True,
+                redirect_stdout=False,
+            )
+            self._progress.start()
+            self._task = self._progress.add_task("", total=self.total, rate=self.rate())
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
+
+    @property
+    def elapsed_s(self) -> float:
+        return max(time.perf_counter() - self._started, 1e-9)
+
+    def rate(self) -> str:
+        return f"{self.done / self.elapsed_s:.1f} {self.unit}/s"
+
+    def advance(self, n: int = 1) -> None:
+        self.done += n
+        if self._progress is not None and self._task is not None:
+            self._progress.update(self._task, completed=self.done, rate=self.rate())

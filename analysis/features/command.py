@@ -5,67 +5,11 @@ content. Its arguments and its `Command` are in `analysis.commands` (light impor
 from __future__ import annotations
 
 import argparse
-import sys
-import time
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 from recorder.exceptions import KnotlogError
-from recorder.progress import ProgressMode
-
-
-class _Progress:
-    """Steps done and steps/s on stderr, when it is a terminal (or forced)."""
-
-    def __init__(self, total: int, mode: ProgressMode) -> None:
-        self.total, self.done = total, 0
-        self._started = time.perf_counter()
-        self._forced = mode == "always"
-        self._enabled = self._forced or (mode == "auto" and sys.stderr.isatty())
-        self._progress: Any = None
-        self._task: Any = None
-
-    def __enter__(self) -> _Progress:
-        if self._enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-
-            self._progress = Progress(
-                TextColumn("features"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("steps · {task.fields[rate]}"),
-                console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
-                transient=True,
-                redirect_stderr=True,
-                redirect_stdout=False,
-            )
-            self._progress.start()
-            self._task = self._progress.add_task("", total=self.total, rate=self.rate())
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
-
-    @property
-    def elapsed_s(self) -> float:
-        return max(time.perf_counter() - self._started, 1e-9)
-
-    def rate(self) -> str:
-        return f"{self.done / self.elapsed_s:.1f} steps/s"
-
-    def advance(self, steps: int) -> None:
-        self.done += steps
-        if self._progress is not None:
-            self._progress.update(self._task, completed=self.done, rate=self.rate())
+from recorder.progress import CountProgress
 
 
 def run_features(args: argparse.Namespace) -> int:
@@ -85,7 +29,7 @@ def run_features(args: argparse.Namespace) -> int:
         tasks, n_steps = store.plan(con, db_path, {k: h for k, (h, _) in params.items()})
         todo = sum(len(t.steps) for t in tasks)
         computed = {k: 0 for k in kinds}
-        with _Progress(todo, args.progress) as bar:
+        with CountProgress(todo, label="features", unit="steps", mode=args.progress) as bar:
             for result in store.compute_all(tasks, estimators, args.workers):
                 store.write(con, store.result_rows([result], params))
                 for _, kind, _ in result.rows:

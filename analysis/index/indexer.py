@@ -23,8 +23,7 @@ from pathlib import Path
 
 from analysis.index import store
 from analysis.index.files import Outcome, Task, episode_files, process
-from analysis.index.progress import FileProgress
-from recorder.progress import ProgressMode
+from recorder.progress import CountProgress, ProgressMode
 
 DB_NAME = "index.duckdb"
 BATCH_FILES, BATCH_ROWS = 256, 400_000  # a transaction's size, bounding memory
@@ -65,7 +64,7 @@ def index(
         tasks = _tasks(paths, known, store.next_episode_id(con), db_path, clouds)
         batch = store.Batch()
         with (
-            FileProgress(len(tasks), mode=progress) as bar,
+            CountProgress(len(tasks), label="indexing", unit="files", mode=progress) as bar,
             _outcomes(tasks, workers) as outcomes,
             ThreadPoolExecutor(1, thread_name_prefix="index-writer") as writer,
         ):
