@@ -4,7 +4,9 @@ round a circle and across the standing part: one crossing, the working strand ov
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
+from recorder.camera import Workspace
 from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
@@ -24,6 +26,8 @@ RADIUS_M = 0.05
 LIFT_S = 1.4  # hanging the free rope up above the loop's start
 PAUSE_S = 0.4  # letting it stop swinging before it is laid (else the loop collapses)
 LAY_S = 0.4  # per laid waypoint
+EDGE_MARGIN_M = 0.05  # the laid end stays this far inside the camera's view
+MAX_TURN = np.radians(50.0)  # how far the tail may turn off square to stay in view
 
 
 class MakeLoop(Primitive):
@@ -61,8 +65,9 @@ class MakeLoop(Primitive):
         laid += r
         right.move(xyz(cross, hang - laid), LAY_S)
         tail = free - laid - 0.02
-        right.move(xyz(cross - 0.5 * tail * v, 0.5 * (hang - laid)), LAY_S)
-        right.move(xyz(cross - tail * v, GRASP_HEIGHT_M), 0.4)
+        w = _tail_direction(cross, -v, u, tail)
+        right.move(xyz(cross + 0.5 * tail * w, 0.5 * (hang - laid)), LAY_S)
+        right.move(xyz(cross + tail * w, GRASP_HEIGHT_M), 0.4)
         right.release(lift_m=0.1)
 
         left = Motion("left", variation, rng)
@@ -75,3 +80,30 @@ class MakeLoop(Primitive):
         if after.topology.sequence != "uo":
             return Outcome(False, "wrong_crossing")
         return Outcome(True, "ok")
+
+
+def _tail_direction(
+    cross: NDArray[np.float64], square: NDArray[np.float64], u: NDArray[np.float64], tail: float
+) -> NDArray[np.float64]:
+    """Direction to lay the tail from the crossing: square across the standing part unless
+    its end would land outside the camera's view (the next planners must see the end);
+    then turned towards the loop's side (+u) just enough to keep it in view, or as far as
+    allowed."""
+
+    def inside(direction: NDArray[np.float64]) -> float:
+        end = cross + tail * direction
+        ws = Workspace()
+        x, y = float(end[0]), float(end[1])
+        return min(x - ws.x_min, ws.x_max - x, y - ws.y_min, ws.y_max - y)
+
+    if inside(square) >= EDGE_MARGIN_M:
+        return square
+    best, best_margin = square, inside(square)
+    for angle in np.linspace(0.0, MAX_TURN, 11)[1:]:
+        w = np.cos(angle) * square + np.sin(angle) * u
+        margin = inside(w)
+        if margin >= EDGE_MARGIN_M:
+            return np.asarray(w, dtype=np.float64)
+        if margin > best_margin:
+            best, best_margin = w, margin
+    return np.asarray(best, dtype=np.float64)

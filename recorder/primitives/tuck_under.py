@@ -25,7 +25,7 @@ from recorder.primitives.frames import unit, xyz
 from recorder.primitives.loop_geometry import first_loop
 
 NEAR_SIDE = 0.25  # where on the loop (from its crossing) the near side is taken
-END_OUT_M = 0.025  # the end is laid this far outside it
+END_OUT_M = 0.035  # the end is laid this far outside it, so its tip ends clear of the strands
 SWING_M = 0.11  # after swinging out this far
 SWEEP_M = 0.08  # the near side is carried this far out, over the end
 LIFT_M = 0.06
