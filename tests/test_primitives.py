@@ -45,10 +45,11 @@ def test_at_noise_zero_every_step_succeeds_and_the_episode_ends_in_an_overhand(
     assert results[-1].overhand
 
 
-def test_a_nominal_episode_can_tie_the_overhand_end_to_end() -> None:
-    """Episode 3 is the one nominal episode known to tie the knot today: a regression guard
-    for the whole chain of camera, perception, six plans, physics and judge."""
-    results = nominal_episode(3)
+@pytest.mark.parametrize("seed", [3, 7])
+def test_a_nominal_episode_can_tie_the_overhand_end_to_end(seed: int) -> None:
+    """Episodes 3 and 7 are the nominal episodes known to tie the knot today: a regression
+    guard for the whole chain of camera, perception, six plans, physics and judge."""
+    results = nominal_episode(seed)
     assert [r.label for r in results] == list(NAMES), [(r.attempted, r.reason) for r in results]
     assert results[-1].overhand and results[-1].crossings_after == "uououo"
 
