@@ -4,7 +4,7 @@ messages. Columns are built with numpy and Arrow compute, never row by row."""
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pyarrow as pa
@@ -22,11 +22,12 @@ _FRAMES = list(topics.GRIPPER_FRAMES.values())  # frame i: GRIPPERS[i]
 @dataclass(frozen=True)
 class Column:
     """The messages of one topic: log times, and the payloads one by one (small topics)
-    or end to end (`McapFile.Spans.joined`, large ones)."""
+    or end to end (`McapFile.Spans.joined`, large ones) with their `sizes`."""
 
     times: NDArray[np.int64]
     payloads: list[bytes]
     joined: bytes = b""
+    sizes: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))  # joined's
 
 
 def from_tuples(table: tables.Table, rows: Sequence[tuple[object, ...]]) -> pa.Table:
@@ -106,13 +107,13 @@ def trajectories(
     states: Mapping[str, Column],
 ) -> pa.Table:
     """One row per gripper pose sample inside a step, with the jaws' state at that time."""
-    times, codes, xyz, quat = decode.transforms(transforms.joined, _FRAMES)
+    times, codes, xyz, quat = decode.transforms(transforms.joined, transforms.sizes, _FRAMES)
     closed = np.zeros(len(times), np.bool_)
     aperture = np.full(len(times), np.nan)
     known = np.zeros(len(times), np.bool_)
     for code, gripper in enumerate(GRIPPERS):
         column = states[gripper]
-        state_closed, state_aperture = decode.gripper_states(column.joined)
+        state_closed, state_aperture = decode.gripper_states(column.joined, column.sizes)
         order = np.argsort(column.times, kind="stable")
         state_times = column.times[order]
         mine = np.flatnonzero(codes == code)

@@ -81,6 +81,7 @@ def scan(
     payloads: dict[int, list[bytes]] = defaultdict(list)  # small topics: message by message
     joined: dict[int, list[bytes]] = defaultdict(list)  # large ones: end to end, per chunk
     times: dict[int, list[NDArray[np.int64]]] = defaultdict(list)
+    sizes: dict[int, list[NDArray[np.int64]]] = defaultdict(list)  # of the joined payloads
     counts: dict[int, int] = defaultdict(int)
     scene_sizes: list[int] = []
     for ref in file.chunks:
@@ -91,8 +92,8 @@ def scan(
                 continue
             times[channel_id].append(spans.times)
             if channel_id == transforms_id or channel_id in states_ids:
-                items = channel_id in states_ids
-                joined[channel_id].append(spans.joined(records, as_items=items))
+                joined[channel_id].append(spans.joined(records, as_items=False))
+                sizes[channel_id].append(spans.ends - spans.starts)
             elif channel_id != scene_id or clouds:
                 payloads[channel_id].extend(spans.payloads(records))
             if channel_id == scene_id:
@@ -101,7 +102,8 @@ def scan(
     def column(topic: topics.Topic) -> rows.Column:
         channel_id = wanted.get(topic.name, -1)
         stamps = np.concatenate(times[channel_id]) if times[channel_id] else np.zeros(0, np.int64)
-        return rows.Column(stamps, payloads[channel_id], b"".join(joined[channel_id]))
+        lengths = np.concatenate(sizes[channel_id]) if sizes[channel_id] else np.zeros(0, np.int64)
+        return rows.Column(stamps, payloads[channel_id], b"".join(joined[channel_id]), lengths)
 
     try:
         results = sorted(
