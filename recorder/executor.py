@@ -61,7 +61,7 @@ def execute(world: World, plan: StepPlan) -> StepTrace:
     for tick in range(n_ticks + 1):
         for name, (positions, quats, closed) in sampled.items():
             gripper = world.grippers[name]
-            gripper.drive_to_xyzw(positions[tick], quats[tick])
+            gripper.drive_to(positions[tick], quats[tick])
             if closed[tick] and not gripper.closed:
                 trace.grasps.append((name, gripper.close(rope.body_ids, rope.params.radius_m)))
             elif not closed[tick] and gripper.closed:

@@ -117,17 +117,8 @@ class Gripper:
                 self.body_id, body_id, link, -1, 0, physicsClientId=self.client_id
             )
 
-    def drive_to(self, pose: Pose) -> None:
-        pb.changeConstraint(
-            self.drive_id,
-            jointChildPivot=pose.position,
-            jointChildFrameOrientation=pose.orientation,
-            maxForce=self.params.drive_force_n,
-            physicsClientId=self.client_id,
-        )
-
-    def drive_to_xyzw(self, position: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
-        """`drive_to` without building a Pose: the executor calls it every tick."""
+    def drive_to(self, position: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+        """Move the drive constraint's target: the executor calls it every tick."""
         pb.changeConstraint(
             self.drive_id,
             jointChildPivot=position.tolist(),

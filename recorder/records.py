@@ -3,7 +3,7 @@ step's outcome, and everything a log needs to replay the step."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,12 +57,3 @@ class StepRecord:
     rope_samples: tuple[RopeSample, ...]
     rgb: NDArray[np.uint8] | None = None
     depth_m: NDArray[np.float32] | None = None
-
-
-@dataclass
-class EpisodeSummary:
-    seed: int
-    n_steps: int = 0
-    overhand: bool = False
-    end_reason: str = ""  # "knot_tied", "too_many_failures", "step_limit", "tangled", ...
-    labels: list[str] = field(default_factory=list)

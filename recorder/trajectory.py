@@ -30,14 +30,6 @@ class GripperTrajectory:
     def duration_s(self) -> float:
         return self.waypoints[-1].time_s
 
-    def pose_at(self, time_s: float) -> Pose:
-        positions, quats, _ = self.sample(np.array([time_s]))
-        p, q = positions[0], quats[0]
-        return Pose(
-            (float(p[0]), float(p[1]), float(p[2])),
-            (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
-        )
-
     def sample(
         self, times_s: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
@@ -58,13 +50,6 @@ class GripperTrajectory:
         closed_at_knot = np.array([w.closed for w in wps])
         closed = closed_at_knot[np.searchsorted(knots, t, side="right") - 1]
         return positions, np.asarray(quats, dtype=np.float64), closed
-
-    def closed_at(self, time_s: float) -> bool:
-        closed = self.waypoints[0].closed
-        for wp in self.waypoints:
-            if wp.time_s <= time_s:
-                closed = wp.closed
-        return closed
 
 
 @dataclass(frozen=True)

@@ -92,7 +92,7 @@ def scan(
                 continue
             times[channel_id].append(spans.times)
             if channel_id == transforms_id or channel_id in states_ids:
-                joined[channel_id].append(spans.joined(records, as_items=False))
+                joined[channel_id].append(b"".join(spans.payloads(records)))
                 sizes[channel_id].append(spans.ends - spans.starts)
             elif channel_id != scene_id or clouds:
                 payloads[channel_id].extend(spans.payloads(records))

@@ -29,35 +29,6 @@ class Spans:
     def payloads(self, data: bytes) -> list[bytes]:
         return [data[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist(), strict=True)]
 
-    def joined(self, data: bytes, *, as_items: bool) -> bytes:
-        """The payloads end to end, each one (`as_items`) prefixed by the key and length
-        of a field 1 of wire type 2: the encoding of a message whose repeated field 1
-        holds them. Built with numpy in a few passes, however many messages there are."""
-        if not as_items:  # slices are the fastest gather of long runs
-            return b"".join(self.payloads(data))
-        lengths = self.ends - self.starts
-        if not len(lengths):
-            return b""
-        # bytes of each length as a varint (5: up to 32 GiB, more than any chunk)
-        widths = 1 + (lengths >= 1 << 7) + (lengths >= 1 << 14) + (lengths >= 1 << 21)
-        widths += lengths >= 1 << 28
-        heads = widths + 1
-        segment = heads + lengths
-        seg_start = np.cumsum(segment) - segment
-        out = np.empty(int(segment.sum()), np.uint8)
-        out[seg_start] = 0x0A
-        for j in range(int(widths.max())):
-            has = widths > j
-            byte = (lengths[has] >> (7 * j)) & 0x7F | np.where(widths[has] > j + 1, 0x80, 0)
-            out[seg_start[has] + 1 + j] = byte
-        source = np.frombuffer(data, np.uint8)
-        before = np.cumsum(lengths) - lengths  # payload bytes before each message's
-        step = np.arange(int(lengths.sum()))
-        out[np.repeat(seg_start + heads - before, lengths) + step] = source[
-            np.repeat(self.starts - before, lengths) + step
-        ]
-        return out.tobytes()
-
 
 _NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))
 
