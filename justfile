@@ -8,13 +8,27 @@ py := venv + "/bin/python"
 setup:
     bash .ci/setup
 
-# Record the default dataset (~300 steps) into logs/default, summarise a file of it, then
-# index the dataset (logs/default/index.duckdb) and print its label counts.
+# The main job: record the default dataset (~300 steps) into logs/default, summarise one
+# file, index it, compute the features, evaluate them (the paper's Table 1 and beyond, in
+# logs/default/report), train the TSC model and write a rerun review of one episode.
 demo:
     {{py}} -m recorder.cli record --out logs/default --steps 300 --seed 0 --workers 2 --overwrite
     {{py}} -m recorder.cli info logs/default/episode-0.mcap
     {{py}} -m recorder.cli index logs/default
     {{py}} -m recorder.cli query "FROM label_counts" --db logs/default/index.duckdb
+    {{py}} -m recorder.cli features --db logs/default/index.duckdb --workers 2
+    {{py}} -m recorder.cli evaluate --db logs/default/index.duckdb --out logs/default/report --workers 2
+    {{py}} -m recorder.cli train --db logs/default/index.duckdb --features tsc --out logs/default/model-tsc.knotlog-model
+    {{py}} -m recorder.cli review logs/default/episode-3.mcap --model logs/default/model-tsc.knotlog-model --save logs/default/review-episode-3.rrd
+    @echo "open the review with: .venv/bin/rerun logs/default/review-episode-3.rrd"
+
+# A larger study: ~3,000 steps into logs/study (about an hour on 2 cores), indexed,
+# featurised and evaluated with nested cross-validation and the curves (logs/study/report).
+study steps="3000":
+    {{py}} -m recorder.cli record --out logs/study --steps {{steps}} --seed 1 --workers 2 --resume
+    {{py}} -m recorder.cli index logs/study
+    {{py}} -m recorder.cli features --db logs/study/index.duckdb --kind tsc,vfh,traj --workers 2
+    {{py}} -m recorder.cli evaluate --db logs/study/index.duckdb --features tsc,vfh,traj --protocol nested --out logs/study/report --workers 2
 
 # Fast test suite (< 15 minutes).
 test *ARGS:
@@ -36,6 +50,8 @@ bench:
     {{py}} -m bench.logging
     {{py}} -m bench.index
     {{py}} -m bench.features
+    {{py}} -m bench.evaluate
+    {{py}} -m bench.review
 
 # Regenerate schemas/generated/ from schemas/knotlog/*.proto (protoc from grpcio-tools).
 schemas:

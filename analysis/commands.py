@@ -1,5 +1,6 @@
-"""The analysis package's commands, `knotlog index`, `knotlog query` and `knotlog
-features`, added to the `knotlog` program through `recorder.cli.COMMAND_MODULES`.
+"""The analysis package's commands, `knotlog index`, `knotlog query`, `knotlog
+features` and `knotlog evaluate`, added to the `knotlog` program through
+`recorder.cli.COMMAND_MODULES`.
 
 Top-level imports stay light: DuckDB, Arrow, the indexer and the feature code load when a
 command runs.
@@ -13,12 +14,23 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from recorder.cli import PROG, Command, positive_int
+from recorder.cli import PROG, Command, non_negative_int, positive_int
 from recorder.progress import add_progress_argument
 
 DEFAULT_LOGDIR = "logs/default"
 DB_NAME = "index.duckdb"
 DEFAULT_QUERY_DB = f"{DEFAULT_LOGDIR}/{DB_NAME}"
+
+
+def add_db_argument(parser: argparse.ArgumentParser, what: str = "the index database") -> None:
+    """`--db FILE`, defaulting to the default dataset's index."""
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=Path(DEFAULT_QUERY_DB),
+        metavar="FILE",
+        help=f"{what} (default: {DEFAULT_QUERY_DB})",
+    )
 
 
 def _warn(line: str) -> None:
@@ -71,13 +83,7 @@ def run_index(args: argparse.Namespace) -> int:
 
 def add_query_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("sql", metavar="SQL", help="SQL to run (statements that only read)")
-    parser.add_argument(
-        "--db",
-        type=Path,
-        default=Path(DEFAULT_QUERY_DB),
-        metavar="FILE",
-        help=f"the index database (default: {DEFAULT_QUERY_DB})",
-    )
+    add_db_argument(parser, "the index database")
     parser.add_argument("--format", choices=("table", "csv", "json"), default="table")
 
 
@@ -96,7 +102,7 @@ def run_query(args: argparse.Namespace) -> int:
     return 0
 
 
-KIND_NAMES = ("tsc", "vfh", "traj")
+KIND_NAMES = ("tsc", "vfh", "traj", "tsc_max")
 
 
 def _kinds(text: str) -> list[str]:
@@ -115,7 +121,7 @@ def _param(text: str) -> tuple[str, str, Any]:
     kind, dot, param = name.partition(".")
     if not sep or not dot or kind not in KIND_NAMES or not param:
         raise argparse.ArgumentTypeError(
-            f"expected KIND.NAME=VALUE (KIND tsc, vfh or traj): {text!r}"
+            f"expected KIND.NAME=VALUE (KIND one of {', '.join(KIND_NAMES)}): {text!r}"
         )
     try:
         parsed = json.loads(value)
@@ -125,19 +131,13 @@ def _param(text: str) -> tuple[str, str, Any]:
 
 
 def add_features_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--db",
-        type=Path,
-        default=Path(DEFAULT_QUERY_DB),
-        metavar="FILE",
-        help=f"the index database (default: {DEFAULT_QUERY_DB})",
-    )
+    add_db_argument(parser, "the index database")
     parser.add_argument(
         "--kind",
         type=_kinds,
         default=list(KIND_NAMES),
         metavar="KINDS",
-        help="comma-separated feature sets: tsc, vfh, traj (default: all three)",
+        help="comma-separated feature sets: tsc, vfh, traj, tsc_max (default: all four)",
     )
     parser.add_argument(
         "--param",
@@ -163,6 +163,66 @@ def run_features(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _feature_sets(text: str) -> list[str]:
+    from_kinds = _kinds(text)  # the same names: every kind is a feature set
+    return from_kinds
+
+
+def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
+    add_db_argument(parser, "the index database with features")
+    parser.add_argument(
+        "--features",
+        type=_feature_sets,
+        default=list(KIND_NAMES),
+        metavar="SETS",
+        help="comma-separated feature sets: tsc, vfh, traj, tsc_max (default: all four)",
+    )
+    parser.add_argument(
+        "--protocol",
+        choices=("paper", "nested", "all"),
+        default="all",
+        help="paper: Table 1 only; nested: nested CV, paired test, permutation control and "
+        "curves; all: both (default)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="where report.md, report.json and the figures go (default: <db folder>/report)",
+    )
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, metavar="S", help="splits' seed (default: 0)"
+    )
+    parser.add_argument(
+        "--repeats",
+        type=positive_int,
+        default=4,
+        metavar="R",
+        help="repeats of the nested cross-validation's outer 5-fold (default: 4)",
+    )
+    parser.add_argument(
+        "--permutations",
+        type=positive_int,
+        default=2,
+        metavar="P",
+        help="label shuffles of the permutation control (default: 2)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="processes fitting folds; results do not depend on it (default: 1)",
+    )
+    add_progress_argument(parser)
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from analysis.evaluate.command import run_evaluate as run
+
+    return run(args)
+
+
 COMMANDS: list[Command] = [
     Command(
         "index",
@@ -181,5 +241,11 @@ COMMANDS: list[Command] = [
         "compute every indexed step's features (TSC, VFH baseline, trajectory) into the index",
         add_features_arguments,
         run_features,
+    ),
+    Command(
+        "evaluate",
+        "cross-validate SVMs on the features: the paper's Table 1, nested CV, controls, curves",
+        add_evaluate_arguments,
+        run_evaluate,
     ),
 ]

@@ -40,7 +40,11 @@ class Command:
 
 
 COMMANDS: list[Command] = []  # built-in commands, in `knotlog --help` order
-COMMAND_MODULES: tuple[str, ...] = ("analysis.commands",)  # modules whose `COMMANDS` follow these
+COMMAND_MODULES: tuple[str, ...] = (
+    "analysis.commands",
+    "analysis.model.commands",
+    "analysis.review.commands",
+)  # modules whose `COMMANDS` follow these, in this order
 
 
 class KnotlogArgumentParser(argparse.ArgumentParser):

@@ -4,11 +4,17 @@ baseline and the trajectory-only ablation, as scikit-learn transformers over Ste
 from analysis.features.normals import estimate_normals
 from analysis.features.samples import StepSample, Trajectory
 from analysis.features.shape_context import ShapeContextBins, point_densities, shape_contexts
-from analysis.features.transformers import TrajectoryOnly, TrajectoryShapeContext, VFHBaseline
+from analysis.features.transformers import (
+    PooledTrajectoryShapeContext,
+    TrajectoryOnly,
+    TrajectoryShapeContext,
+    VFHBaseline,
+)
 from analysis.features.vfh import N_VFH, vfh
 
 __all__ = [
     "N_VFH",
+    "PooledTrajectoryShapeContext",
     "ShapeContextBins",
     "StepSample",
     "Trajectory",

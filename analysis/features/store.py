@@ -28,13 +28,19 @@ from numpy.typing import NDArray
 
 from analysis.features.base import StepFeatures
 from analysis.features.samples import StepSample, Trajectory
-from analysis.features.transformers import TrajectoryOnly, TrajectoryShapeContext, VFHBaseline
+from analysis.features.transformers import (
+    PooledTrajectoryShapeContext,
+    TrajectoryOnly,
+    TrajectoryShapeContext,
+    VFHBaseline,
+)
 from recorder.exceptions import KnotlogError
 
 KINDS: dict[str, type[StepFeatures]] = {
     "tsc": TrajectoryShapeContext,
     "vfh": VFHBaseline,
     "traj": TrajectoryOnly,
+    "tsc_max": PooledTrajectoryShapeContext,
 }
 GRIPPERS = ("left", "right")
 SCENE_TOPIC = "/camera/points"
@@ -288,20 +294,27 @@ class EpisodeResult:
     rows: list[tuple[int, str, NDArray[np.float64]]]  # (step, kind, vector)
 
 
+def step_sample(
+    task: EpisodeTask, step: int, clouds: Mapping[int, NDArray[np.float32]]
+) -> StepSample:
+    """One step of `task` as the transformers see it (an empty cloud when none was logged)."""
+    points = clouds.get(step)
+    return StepSample(
+        np.asarray(points, np.float32).reshape(-1, 3)
+        if points is not None
+        else np.zeros((0, 3), np.float32),
+        task.camera_position,
+        task.trajectories.get(step, {}),
+        task.episode_id,
+        step,
+    )
+
+
 def compute(task: EpisodeTask, estimators: Mapping[str, StepFeatures]) -> EpisodeResult:
     clouds = task.clouds if task.clouds is not None else read_clouds(task)
     rows = []
     for step, _, _ in task.steps:
-        points = clouds.get(step)
-        sample = StepSample(
-            np.asarray(points, np.float32).reshape(-1, 3)
-            if points is not None
-            else np.zeros((0, 3), np.float32),
-            task.camera_position,
-            task.trajectories.get(step, {}),
-            task.episode_id,
-            step,
-        )
+        sample = step_sample(task, step, clouds)
         for kind in task.kinds[step]:
             rows.append((step, kind, estimators[kind].transform([sample])[0]))
     return EpisodeResult(task.episode_id, task.content_hash, rows)

@@ -3,6 +3,7 @@
 - `TrajectoryShapeContext`: the paper's trajectory shape context (section 2.1).
 - `VFHBaseline`: VFH of the scene plus the trajectory part (section 2.2).
 - `TrajectoryOnly`: the trajectory part alone (ablation).
+- `PooledTrajectoryShapeContext`: TSC max-pooled over segments (ablation).
 
 Layout, for `grippers=('left', 'right')`: every left block, then every right block. A
 gripper the step has no samples of contributes zeros.
@@ -104,6 +105,36 @@ class TrajectoryShapeContext(StepFeatures):
             )
         out.reshape(-1, self.bins_.n_bins)[group[starts]] = pooled
         return out.reshape(-1)
+
+
+class PooledTrajectoryShapeContext(TrajectoryShapeContext):
+    """The pooling ablation: `TrajectoryShapeContext` with `pooling="max"` by default, so
+    the index can hold it next to the paper's features as its own kind, `tsc_max`."""
+
+    def __init__(
+        self,
+        *,
+        T: int = 10,
+        r_min: float = 0.01,
+        r_max: float = 1.0,
+        n_radial: int = 15,
+        n_elevation: int = 11,
+        n_azimuth: int = 12,
+        density_radius: float = 0.02,
+        pooling: str | None = "max",
+        grippers: tuple[str, ...] = ("left", "right"),
+    ) -> None:
+        super().__init__(
+            T=T,
+            r_min=r_min,
+            r_max=r_max,
+            n_radial=n_radial,
+            n_elevation=n_elevation,
+            n_azimuth=n_azimuth,
+            density_radius=density_radius,
+            pooling=pooling,
+            grippers=grippers,
+        )
 
 
 class TrajectoryOnly(StepFeatures):

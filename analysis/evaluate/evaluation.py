@@ -1,0 +1,141 @@
+"""One evaluation of a dataset: every section the settings ask for, behind one progress
+bar, as an `Evaluation` the report and the `evaluations` table are written from."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from analysis.evaluate import controls, curves, nested, paper
+from analysis.evaluate.controls import PermutationResult
+from analysis.evaluate.curves import Curve
+from analysis.evaluate.nested import NestedResult, PairedTest
+from analysis.evaluate.paper import PaperRow
+from analysis.evaluate.prepared import prepare
+from analysis.evaluate.settings import EvaluationSettings
+from analysis.learn.dataset import Dataset
+from analysis.learn.errors import ClassesError
+from recorder.progress import CountProgress, ProgressMode
+
+QUIET = (
+    ".*least populated class.*",  # stratified folds of a class of few steps
+    ".*Number of classes in training fold.*",  # a training part without a rare class
+    ".*no unlabeled samples.*",  # self-training with every step labelled
+    ".*k_best is larger than the amount of unlabeled.*",  # its last round takes the rest
+    ".*invalid value encountered in divide.*",  # label spreading: a step with no path
+)
+
+
+@dataclass
+class Evaluation:
+    settings: EvaluationSettings
+    n_steps: int
+    n_episodes: int
+    dataset_hash: str
+    class_counts: dict[str, int]
+    feature_params: dict[str, dict[str, Any]]  # feature set -> {params_hash, params, n_features}
+    paper: list[PaperRow] = field(default_factory=list)
+    nested: dict[str, NestedResult] = field(default_factory=dict)
+    paired: list[PairedTest] = field(default_factory=list)
+    permutation: dict[str, PermutationResult] = field(default_factory=dict)
+    learning: list[Curve] = field(default_factory=list)
+    semi_supervised: list[Curve] = field(default_factory=list)
+    semi_C: dict[str, float] = field(default_factory=dict)
+    seconds: dict[str, float] = field(default_factory=dict)  # per section; not reported
+
+
+def curve_sets(settings: EvaluationSettings) -> tuple[str, ...]:
+    return tuple(n for n in settings.feature_sets if n in settings.curve_sets)
+
+
+def total_fits(n_steps: int, settings: EvaluationSettings) -> int:
+    n_sets = len(settings.feature_sets)
+    total = paper.n_fits(n_steps, n_sets) if settings.paper else 0
+    if settings.nested:
+        total += nested.n_fits(settings, n_sets) + controls.n_fits(settings, n_sets)
+        total += curves.n_fits(settings, len(curve_sets(settings)))
+    return total
+
+
+def evaluate(
+    dataset: Dataset, settings: EvaluationSettings, *, progress: ProgressMode = "auto"
+) -> Evaluation:
+    counts = dataset.class_counts()
+    if len(counts) < 2:
+        raise ClassesError(counts)
+    y = dataset.labels
+    result = Evaluation(
+        settings=settings,
+        n_steps=dataset.n_steps,
+        n_episodes=len(set(dataset.episode_ids.tolist())),
+        dataset_hash=dataset.content_hash,
+        class_counts=counts,
+        feature_params={
+            name: {
+                "params_hash": m.params_hash,
+                "params": m.params,
+                "n_features": int(m.values.shape[1]),
+            }
+            for name, m in dataset.features.items()
+        },
+    )
+    sets = prepare(dataset, settings.feature_sets)
+    total = total_fits(dataset.n_steps, settings)
+    with quiet(), CountProgress(total, label="evaluate", unit="fits", mode=progress) as bar:
+        clock = time.perf_counter()
+
+        def lap(section: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            result.seconds[section] = now - clock
+            clock = now
+
+        if settings.paper:
+            result.paper = paper.run(sets, y, settings, bar)
+            lap("paper")
+        if settings.nested:
+            splits = nested.outer_splits(y, settings, settings.outer_repeats)
+            for name, data in sets.items():
+                result.nested[name] = nested.run_one(data, y, splits, settings, bar)
+            share = len(splits[0][1]) / len(y)
+            if "tsc" in result.nested and "vfh" in result.nested:
+                result.paired.append(
+                    nested.paired(result.nested["tsc"], result.nested["vfh"], share)
+                )
+            lap("nested")
+            result.permutation = controls.run(sets, y, settings, bar)
+            lap("permutation")
+            for name in curve_sets(settings):
+                result.learning.append(curves.learning_curve(sets[name], y, settings, bar))
+            lap("learning")
+            for name in curve_sets(settings):
+                C = _most_chosen(result.nested[name].chosen_C, settings.fallback_C)
+                result.semi_C[name] = C
+                result.semi_supervised += curves.semi_supervised(sets[name], y, C, settings, bar)
+            lap("semi")
+    return result
+
+
+@contextmanager
+def quiet() -> Iterator[None]:
+    """Silence what rare classes make scikit-learn say on every fold (the report gives
+    the class counts instead); scikit-learn passes these filters on to its workers."""
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        for message in QUIET:
+            warnings.filterwarnings("ignore", message=message)
+        yield
+
+
+def _most_chosen(chosen: dict[str, int], fallback: float) -> float:
+    if not chosen:
+        return fallback
+    ranked = Counter(chosen).most_common()
+    best = max(n for _, n in ranked)
+    return min(float(c) for c, n in ranked if n == best)  # ties: the smaller C

@@ -1,0 +1,64 @@
+"""The report's method section: every choice, so a reader can redo the evaluation."""
+
+from __future__ import annotations
+
+from analysis.evaluate.evaluation import Evaluation
+from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, PAPER_RUNS
+
+
+def method_lines(result: Evaluation) -> list[str]:
+    s = result.settings
+    grid = ", ".join(f"{c:g}" for c in s.C_grid)
+    lines = [
+        "## Method",
+        "",
+        "- **Classifier.** LIBSVM's C-SVC (scikit-learn's `SVC`) with a linear kernel; "
+        "multi-class one-versus-one with majority voting, as LIBSVM does it; LIBSVM's "
+        "tolerance (1e-3) and shrinking.",
+        "- **Scaling.** One factor per block of features sharing a unit (the TSC histogram "
+        "of each gripper; the VFH histogram; the trajectory deltas in metres): each block is "
+        "divided by its mean per-step L2 norm over the training part, so blocks weigh the "
+        "same and C means the same for every feature set, while the bins of a histogram "
+        "keep their relative sizes. Fitted inside every training part.",
+        "- **Exact fast path.** With a linear kernel and one factor per block, the SVM sees a "
+        "block only through its Gram matrix; each block wider than the number of steps is "
+        "replaced by its coordinates in an orthonormal basis of its rows' span (from the "
+        "Gram matrix's eigenvectors), which keeps every dot product and so every decision "
+        "value (to float rounding). Labels are not used.",
+        f"- **Paper protocol.** 90-10: {PAPER_RUNS} random (not stratified) splits, "
+        f"test share 10 %, seed {s.seed}, the same splits for C in "
+        f"{', '.join(f'{c:g}' for c in PAPER_90_10_C)} and every feature set; LOOCV for C "
+        f"in {', '.join(f'{c:g}' for c in PAPER_LOOCV_C)}. Error = mean test error over the "
+        "splits. Max category = always guessing the training part's most common label "
+        "(ties: first in sorted order). C is fixed per row, as in the paper, so a row's "
+        "best C is chosen on the splits it is scored on: the nested estimate below is not.",
+        f"- **Nested cross-validation.** Outer: stratified {s.outer_folds}-fold, repeated "
+        f"{s.outer_repeats} times (seed {s.seed}); inner: stratified {s.inner_folds}-fold "
+        f"grid search over C in {{{grid}}} on each outer training part (ties: the smaller "
+        "C), refit on the whole training part, scored on the outer test part. The 95 % "
+        "interval is the corrected repeated k-fold t interval (Nadeau and Bengio 2003), "
+        "which accounts for the overlap of training parts.",
+        "- **Paired test.** TSC minus VFH error per outer fold, same folds, corrected "
+        "repeated k-fold cv t-test, two-sided.",
+        f"- **Permutation control.** {s.permutations} shuffles of the labels (their own "
+        f"random stream from seed {s.seed}), each through the nested pipeline with one "
+        f"outer repeat of {s.outer_folds} folds.",
+        f"- **Learning curve.** {s.curve_splits} stratified 80-20 splits; the nested "
+        "pipeline trained on stratified shares "
+        f"{', '.join(f'{x:g}' for x in s.curve_train_shares)} of each training part.",
+        f"- **Semi-supervised.** The same splits; stratified labelled shares "
+        f"{', '.join(f'{x:g}' for x in s.labelled_shares)} of each training part (at least "
+        "one step per class), the rest unlabelled. C fixed to the one the nested search "
+        "chose most often (per feature set, below). `supervised`: the SVM on the labelled "
+        f"steps only; `self_training`: scikit-learn's SelfTrainingClassifier around the same SVM, "
+        f"adopting per round the {100 * s.self_training_share:g} % of the training part it is "
+        f"surest of (softmax of the one-vs-one vote margins), at most "
+        f"{s.self_training_rounds} rounds; `label_spreading`: "
+        f"LabelSpreading over a {s.spreading_neighbours}-nearest-neighbour graph of the "
+        "block-scaled features.",
+    ]
+    if result.semi_C:
+        chosen = ", ".join(f"{k} {v:g}" for k, v in result.semi_C.items())
+        lines.append(f"  C used: {chosen}.")
+    lines.append("")
+    return lines

@@ -1,0 +1,66 @@
+"""The report's figures, as PNG files (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # before pyplot: files only, never a window
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from analysis.evaluate.curves import Curve
+from analysis.evaluate.nested import NestedResult
+from analysis.evaluate.settings import FEATURE_TITLES
+
+PNG_METADATA = {"Software": None}  # no version stamp: same numbers give the same bytes
+DPI = 110
+
+
+def _save(figure: Figure, path: Path) -> None:
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI, metadata=PNG_METADATA)
+    plt.close(figure)
+
+
+def confusion(result: NestedResult, path: Path) -> None:
+    counts = np.asarray(result.confusion, dtype=np.float64)
+    shares = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1.0)
+    n = len(result.classes)
+    figure, axes = plt.subplots(figsize=(1.0 + 0.8 * n, 0.8 + 0.7 * n))
+    axes.imshow(shares, cmap="Blues", vmin=0.0, vmax=1.0)
+    for i in range(n):
+        for j in range(n):
+            colour = "white" if shares[i, j] > 0.6 else "black"
+            axes.text(j, i, f"{int(counts[i, j])}", ha="center", va="center", color=colour)
+    axes.set_xticks(range(n), result.classes, rotation=45, ha="right")
+    axes.set_yticks(range(n), result.classes)
+    axes.set_xlabel("predicted")
+    axes.set_ylabel("true label")
+    axes.set_title(f"{FEATURE_TITLES.get(result.feature_set, result.feature_set)} (nested CV)")
+    _save(figure, path)
+
+
+def curves(
+    lines: list[Curve], path: Path, *, xlabel: str, title: str, max_category: float | None
+) -> None:
+    figure, axes = plt.subplots(figsize=(6.4, 4.2))
+    for curve in lines:
+        name = FEATURE_TITLES.get(curve.feature_set, curve.feature_set)
+        label = name if curve.method == "supervised" else f"{name}, {curve.method}"
+        style = {"supervised": "-", "self_training": "--", "label_spreading": ":"}[curve.method]
+        error = 100 * np.asarray(curve.error)
+        spread = 100 * np.asarray(curve.std)
+        axes.plot(curve.x, error, style, marker="o", label=label)
+        axes.fill_between(curve.x, error - spread, error + spread, alpha=0.12)
+    if max_category is not None:
+        axes.axhline(100 * max_category, color="grey", lw=1, label="max category")
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel("test error (%)")
+    axes.set_title(title)
+    axes.set_ylim(bottom=0)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=7)
+    _save(figure, path)

@@ -1,0 +1,68 @@
+"""The classifier of the paper: LIBSVM's C-SVC with a linear kernel (scikit-learn's `SVC`
+wraps LIBSVM), multi-class one-versus-one with voting as LIBSVM does it (whatever
+`decision_function_shape` says: it only reshapes `decision_function`), after
+`BlockScaler`. LIBSVM's defaults otherwise: tolerance 1e-3, shrinking on."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.pipeline import Pipeline
+from sklearn.svm import SVC
+
+from analysis.learn.dataset import Block
+from analysis.learn.scaling import BlockScaler
+
+CACHE_SIZE_MB = 500
+
+
+def make_svm(C: float, blocks: Sequence[Block]) -> Pipeline:
+    return Pipeline(
+        [
+            (
+                "scale",
+                BlockScaler([(b.start, b.stop) for b in blocks], [b.n_features for b in blocks]),
+            ),
+            (
+                "svm",
+                SVC(
+                    C=C,
+                    kernel="linear",
+                    cache_size=CACHE_SIZE_MB,
+                    random_state=0,
+                ),
+            ),
+        ]
+    )
+
+
+class VoteScoredSVM(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
+    """`make_svm` with a `predict_proba` for self-training: a softmax over scikit-learn's
+    one-versus-rest transform of the one-vs-one votes (votes plus a bounded share of the
+    summed decision values). A ranking of how sure the SVM is, not a calibrated
+    probability: Platt scaling needs cross-validation, which a class of one labelled step
+    does not allow. `predict` is the SVM's own vote."""
+
+    def __init__(self, C: float = 1.0, blocks: Sequence[Block] = ()) -> None:
+        self.C = C
+        self.blocks = blocks
+
+    def fit(self, X: Any, y: Any) -> VoteScoredSVM:
+        self.pipeline_ = make_svm(self.C, self.blocks).fit(X, y)
+        self.classes_ = self.pipeline_.classes_
+        return self
+
+    def predict(self, X: Any) -> Any:
+        return self.pipeline_.predict(X)
+
+    def predict_proba(self, X: Any) -> NDArray[np.float64]:
+        scores = np.asarray(self.pipeline_.decision_function(X), dtype=np.float64)
+        if scores.ndim == 1:  # two classes: one decision value, positive for classes_[1]
+            scores = np.stack([-scores, scores], axis=1)
+        scores = np.exp(scores - scores.max(axis=1, keepdims=True))
+        out: NDArray[np.float64] = scores / scores.sum(axis=1, keepdims=True)
+        return out

@@ -1,0 +1,174 @@
+"""`knotlog train` and `knotlog predict`, added to the `knotlog` program through
+`recorder.cli.COMMAND_MODULES`. Top-level imports stay light: scikit-learn, DuckDB and the
+feature code load when a command runs."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
+from analysis.commands import add_db_argument
+from recorder.cli import PROG, Command, non_negative_int
+
+KINDS = ("tsc", "vfh", "traj", "tsc_max")
+MODEL_SUFFIX = ".knotlog-model"
+
+
+def default_model_path(db_path: Path, kind: str) -> Path:
+    return db_path.parent / f"model-{kind}{MODEL_SUFFIX}"
+
+
+def _c_value(text: str) -> float | None:
+    if text == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected auto or a number > 0, got {text!r}")
+    return value
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    add_db_argument(parser, "the index with features")
+    parser.add_argument(
+        "--features",
+        choices=KINDS,
+        default="tsc",
+        help="the feature set the model classifies (default: tsc)",
+    )
+    parser.add_argument(
+        "--C",
+        type=_c_value,
+        default=None,
+        metavar="auto|VALUE",
+        help="the SVM's C; auto (default): chosen by stratified 5-fold cross-validation "
+        "over the evaluation's grid",
+    )
+    parser.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=0,
+        metavar="S",
+        help="folds' shuffle seed (default: 0)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        metavar="FILE",
+        help=f"the model file (default: <db folder>/model-<features>{MODEL_SUFFIX})",
+    )
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from analysis.evaluate.settings import EvaluationSettings
+    from analysis.model import modelfile
+    from analysis.model.train import train
+
+    started = time.perf_counter()
+    db_path: Path = args.db
+    kind: str = args.features
+    out: Path = args.out or default_model_path(db_path, kind)
+    trained = train(db_path, kind, args.C, EvaluationSettings(seed=args.seed))
+    model = trained.model
+    digest = modelfile.save(model, out)
+    selection = model.selection
+    if selection["method"] == "given":
+        how = "given"
+    else:
+        scores = ", ".join(
+            f"{c:g} {100 * s:.1f}%"
+            for c, s in zip(selection["grid"], selection["mean_accuracy"], strict=True)
+        )
+        folds = selection["folds"]
+        how = f"chosen by stratified {folds}-fold cross-validation (accuracy: {scores})"
+    counts = ", ".join(f"{c} {n}" for c, n in model.training["class_counts"].items())
+    lines = [
+        f"steps      {model.training['n_steps']} ({trained.n_episodes} episodes)",
+        f"features   {kind} ({model.n_features} values, params {model.params_hash[:12]})",
+        f"classes    {len(model.classes)}: {counts}",
+        f"C          {model.C:g}, {how}",
+        f"fit        training-set accuracy {100 * trained.training_accuracy:.1f}% "
+        "(optimistic: see `knotlog evaluate` for held-out errors)",
+        *(f"note       {n}" for n in trained.notes),
+        f"model      {out} ({out.stat().st_size} bytes, sha256 {digest[:16]})",
+        f"time       {time.perf_counter() - started:.1f} s",
+    ]
+    print("\n".join(lines), flush=True)
+    return 0
+
+
+def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", type=Path, metavar="MODEL", help="a model file (knotlog train)")
+    parser.add_argument(
+        "episodes",
+        nargs="*",
+        type=Path,
+        metavar="EPISODE",
+        help="episode files (.mcap) to classify; their features are computed from them",
+    )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        metavar="FILE",
+        help=f"classify every indexed step from the index's features and write its "
+        f"predictions table (the default without EPISODEs: {DEFAULT_DB})",
+    )
+    parser.add_argument("--format", choices=("table", "csv", "json"), default="table")
+
+
+def run_predict(args: argparse.Namespace) -> int:
+    from analysis import query
+    from analysis.model import modelfile, prediction
+
+    if args.episodes and args.db is not None:
+        print(f"{PROG}: error: give EPISODE files or --db, not both", file=sys.stderr)
+        return 2
+    model = modelfile.load(args.model)
+    started = time.perf_counter()
+    summary: list[str] = []
+    if args.episodes:
+        found = [p for path in args.episodes for p in prediction.predict_file(model, path)]
+    else:
+        db_path: Path = args.db or Path(DEFAULT_DB)
+        found = prediction.predict_index(model, db_path)
+        n_rows = prediction.write_predictions(db_path, model.sha256, found)
+        summary.append(
+            f"index      {db_path}: {len(found)} predictions of model {model.sha256[:16]} "
+            f"written ({n_rows} rows in predictions)"
+        )
+    names = ["episode", "step", "label", "predicted", "confidence"]
+    rows = [(p.episode, p.step, p.label, p.predicted, round(p.confidence, 4)) for p in found]
+    query.write(names, rows, args.format)
+    known = [p for p in found if p.label]
+    correct = sum(p.label == p.predicted for p in known)
+    summary[:0] = [
+        f"model      {args.model} ({model.kind}, {len(model.classes)} classes, C {model.C:g})",
+        f"steps      {len(found)}; predicted = label for {correct} of {len(known)}"
+        + (f" ({100 * correct / len(known):.1f}%)" if known else ""),
+    ]
+    summary.append(f"time       {time.perf_counter() - started:.1f} s")
+    stream = sys.stdout if args.format == "table" else sys.stderr
+    print("\n" + "\n".join(summary) if stream is sys.stdout else "\n".join(summary), file=stream)
+    return 0
+
+
+COMMANDS: list[Command] = [
+    Command(
+        "train",
+        "train the SVM on every indexed step's features and write a model file",
+        add_train_arguments,
+        run_train,
+    ),
+    Command(
+        "predict",
+        "classify steps with a model file: the index's (--db) or episode files'",
+        add_predict_arguments,
+        run_predict,
+    ),
+]

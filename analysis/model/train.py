@@ -1,0 +1,231 @@
+"""`knotlog train`: fit the paper's SVM (`analysis.learn.svm.make_svm`) on every indexed
+step and describe it as a `Model`.
+
+C is given, or chosen by the evaluation's stratified k-fold grid search
+(`analysis.evaluate.nested.grid_search`, its C grid and seed) on span coordinates, which
+keep every dot product and so every fit (`analysis.learn.span`). The final model is then
+fitted on the raw features, so that its one-vs-one weights are in feature space and a
+model applies to any step's vector. The confidence's sigmoids are fitted on out-of-fold
+decision values of the chosen C (stratified k-fold again, on span coordinates).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.model_selection import StratifiedKFold
+from sklearn.pipeline import Pipeline
+
+from analysis.evaluate.nested import grid_search
+from analysis.evaluate.prepared import Prepared, prepare
+from analysis.evaluate.settings import EvaluationSettings
+from analysis.learn import dataset
+from analysis.learn.errors import ClassesError
+from analysis.learn.svm import make_svm
+from analysis.model import ovo
+from analysis.model.modelfile import Model, ModelBlock
+from recorder.exceptions import KnotlogError
+
+
+@dataclass(frozen=True)
+class Trained:
+    model: Model
+    n_episodes: int
+    training_accuracy: float  # on the training steps themselves: optimistic
+    pipeline: Pipeline  # the fitted `make_svm` pipeline the model was read from
+    notes: tuple[str, ...]
+
+
+@contextmanager
+def _quiet_small_classes() -> Iterator[None]:
+    """scikit-learn warns when a class has fewer steps than folds; `Trained.notes` says it."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="The least populated class", category=UserWarning)
+        yield
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name, package in (
+        ("knotlog", "knotlog"),
+        ("numpy", "numpy"),
+        ("scikit-learn", "scikit-learn"),
+        ("scipy", "scipy"),
+        ("duckdb", "duckdb"),
+    ):
+        try:
+            out[name] = version(package)
+        except PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+def training_set_hash(data: dataset.Dataset, kind: str) -> str:
+    """sha256 of what the model was fitted on: the episode files (the dataset's content
+    hash), each row's episode, step and label, and the features' parameter hash."""
+    text = json.dumps(
+        {
+            "content_hash": data.content_hash,
+            "episode_ids": data.episode_ids.tolist(),
+            "steps": data.steps.tolist(),
+            "labels": data.labels.tolist(),
+            "features": {kind: data.features[kind].params_hash},
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _folds(y: NDArray[np.str_], wanted: int) -> int:
+    """Stratified folds possible: at most `wanted`, at most the largest class's count."""
+    return min(wanted, int(np.unique(y, return_counts=True)[1].max()))
+
+
+def choose_c(
+    data: Prepared, y: NDArray[np.str_], settings: EvaluationSettings
+) -> tuple[float, dict[str, Any]]:
+    folds = _folds(y, settings.inner_folds)
+    if folds < 2:
+        raise KnotlogError(
+            f"choosing C by cross-validation needs a class of at least 2 steps; "
+            f"the dataset has {len(y)} steps; give --C VALUE"
+        )
+    search = grid_search(data, replace(settings, inner_folds=folds))
+    with _quiet_small_classes():
+        search.fit(data.X, y)
+    C = float(search.best_params_["svm__C"])
+    scores = [float(s) for s in search.cv_results_["mean_test_score"]]
+    return C, {
+        "method": "cross-validation",
+        "folds": folds,
+        "stratified": True,
+        "shuffle_seed": settings.seed,
+        "scoring": "accuracy",
+        "grid": [float(c) for c in settings.C_grid],
+        "mean_accuracy": scores,
+        "ties": "smallest C",
+        "search_space": "span coordinates (same dot products as the raw features)",
+    }
+
+
+def out_of_fold_decisions(
+    data: Prepared, yi: NDArray[np.int64], n_classes: int, C: float, *, folds: int, seed: int
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """Each step's pairwise decision values from a model fitted without its fold."""
+    n_pairs = len(ovo.pairs(n_classes))
+    values = np.zeros((len(yi), n_pairs))
+    known = np.zeros((len(yi), n_pairs), np.bool_)
+    index = {pair: p for p, pair in enumerate(ovo.pairs(n_classes))}
+    splitter = StratifiedKFold(folds, shuffle=True, random_state=seed)
+    with _quiet_small_classes():
+        splits = list(splitter.split(data.X, yi))
+    for train, test in splits:
+        present = np.unique(yi[train])
+        if len(present) < 2:
+            continue
+        pipe = make_svm(C, data.blocks).fit(data.X[train], yi[train])
+        coef, intercept = ovo.pairwise(pipe["svm"])
+        local = ovo.decisions(pipe["scale"].transform(data.X[test]), coef, intercept)
+        for q, (a, b) in enumerate(ovo.pairs(len(present))):
+            p = index[(int(present[a]), int(present[b]))]
+            values[test, p] = local[:, q]
+            known[test, p] = True
+    return values, known
+
+
+def train(
+    db_path: Path,
+    kind: str,
+    C: float | None = None,
+    settings: EvaluationSettings | None = None,
+) -> Trained:
+    """The model of the index's steps with the `kind` features; `C` None: chosen by
+    cross-validation."""
+    settings = settings or EvaluationSettings()
+    data = dataset.load(db_path, [kind])
+    counts = data.class_counts()
+    if len(counts) < 2:
+        raise ClassesError(counts)
+    matrix = data.features[kind]
+    y = data.labels
+    classes = tuple(sorted(counts))
+    prepared = prepare(data, (kind,))[kind]
+    notes = []
+    small = [c for c, n in counts.items() if n < settings.inner_folds]
+    if small:
+        notes.append(
+            f"fewer steps than the {settings.inner_folds} folds: "
+            + ", ".join(f"{c} {counts[c]}" for c in small)
+        )
+    if C is None:
+        C, selection = choose_c(prepared, y, settings)
+    else:
+        selection = {"method": "given"}
+    pipe = make_svm(C, matrix.blocks).fit(matrix.values, y)
+    svc = pipe["svm"]
+    if tuple(str(c) for c in svc.classes_) != classes:
+        raise KnotlogError(f"the SVM's classes {list(svc.classes_)} are not {list(classes)}")
+    coef, intercept = ovo.pairwise(svc)
+    yi = ovo.class_index(classes, y.tolist())
+    folds = _folds(y, settings.inner_folds)
+    if folds >= 2:
+        values, known = out_of_fold_decisions(
+            prepared, yi, len(classes), C, folds=folds, seed=settings.seed
+        )
+    else:
+        values = np.zeros((len(y), len(ovo.pairs(len(classes)))))
+        known = np.zeros(values.shape, np.bool_)
+    platt = ovo.calibrate(values, yi, known, len(classes))
+    per_pair = ovo.pair_counts(yi, known, len(classes))
+    if min(per_pair) == 0:
+        notes.append("some class pairs have no out-of-fold decision values: confidence 0.5 there")
+    scale = np.asarray(pipe["scale"].scale_, np.float64)
+    fitted = ovo.winners(ovo.decisions(matrix.values * scale, coef, intercept), len(classes))
+    model = Model(
+        kind=kind,
+        params=matrix.params,
+        params_hash=matrix.params_hash,
+        classes=classes,
+        blocks=tuple(ModelBlock(b.name, b.start, b.stop) for b in matrix.blocks),
+        C=float(C),
+        scale=scale,
+        coef=coef,
+        intercept=intercept,
+        platt=platt,
+        selection=selection,
+        calibration={
+            "method": "platt",
+            "fitted_on": "out-of-fold decision values of the chosen C",
+            "folds": folds if folds >= 2 else 0,
+            "shuffle_seed": settings.seed,
+            "samples_per_pair": per_pair,
+            "coupling": "Wu, Lin and Weng 2004 (LIBSVM multiclass_probability)",
+        },
+        training={
+            "db": str(db_path),
+            "n_steps": data.n_steps,
+            "n_episodes": len(set(data.episode_ids.tolist())),
+            "class_counts": counts,
+            "dataset_content_hash": data.content_hash,
+            "training_set_hash": training_set_hash(data, kind),
+        },
+        versions=versions(),
+    )
+    return Trained(
+        model=model,
+        n_episodes=len(set(data.episode_ids.tolist())),
+        training_accuracy=float(np.mean(fitted == yi)),
+        pipeline=pipe,
+        notes=tuple(notes),
+    )

@@ -1,0 +1,74 @@
+"""`knotlog review`, added to the `knotlog` program through `recorder.cli.COMMAND_MODULES`.
+
+Top-level imports stay light: rerun, DuckDB and the MCAP reading load when it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from recorder.cli import Command, positive_int
+
+DEFAULT_DB = "logs/default/index.duckdb"
+
+
+def add_review_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "episode", nargs="?", type=Path, metavar="EPISODE", help="an episode file (.mcap)"
+    )
+    parser.add_argument(
+        "--db",
+        type=Path,
+        metavar="FILE",
+        help=f"the index: where --where selects steps (default: {DEFAULT_DB}); with EPISODE, "
+        "where its predictions are looked up",
+    )
+    parser.add_argument(
+        "--where",
+        metavar="COND",
+        help="replay every indexed step for which this SQL condition on the steps table holds, "
+        "e.g. \"label = 'failure'\", one after another in one recording",
+    )
+    parser.add_argument(
+        "--model", type=Path, metavar="FILE", help="show this model's prediction for each step"
+    )
+    sink = parser.add_mutually_exclusive_group()
+    sink.add_argument(
+        "--save",
+        type=Path,
+        metavar="FILE",
+        help="write the recording to FILE (.rrd); the default without a display, to EPISODE "
+        "with .rrd for .mcap (episode-3.mcap -> episode-3.rrd), or for --where to review.rrd "
+        "next to the index",
+    )
+    sink.add_argument(
+        "--serve",
+        action="store_true",
+        help="serve rerun's web viewer on localhost and print its URL; Ctrl-C stops",
+    )
+    sink.add_argument(
+        "--spawn", action="store_true", help="spawn the native viewer (the default on a display)"
+    )
+    parser.add_argument(
+        "--grpc-port", type=positive_int, default=9876, metavar="N", help="--serve's data port"
+    )
+    parser.add_argument(
+        "--web-port", type=positive_int, default=9090, metavar="N", help="--serve's web port"
+    )
+
+
+def run_review(args: argparse.Namespace) -> int:
+    from analysis.review.run import run
+
+    return run(args)
+
+
+COMMANDS: list[Command] = [
+    Command(
+        "review",
+        "show an episode, or the indexed steps an SQL condition selects, in rerun",
+        add_review_arguments,
+        run_review,
+    ),
+]

@@ -1,0 +1,177 @@
+"""What `knotlog review` does: read the episode (or the steps `--where` selects from the
+index), find their predictions, stream them to the chosen sink, say what was written."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import rerun as rr
+
+from analysis import query
+from analysis.review import episode, output, predictions, recording, selection, texts
+from analysis.review.blueprint import default_blueprint
+from recorder.cli import PROG
+from recorder.exceptions import KnotlogError
+
+DEFAULT_DB = "logs/default/index.duckdb"
+PLAYLIST_NAME = "review.rrd"  # the default --save of --where, next to the database
+
+
+def _warn(line: str) -> None:
+    print(f"{PROG}: warning: {' '.join(line.split())}", file=sys.stderr, flush=True)
+
+
+def _usage(line: str) -> int:
+    print(f"{PROG}: error: {line}", file=sys.stderr, flush=True)
+    return 2
+
+
+def _sink(args: argparse.Namespace, default_path: Path) -> output.Sink | str:
+    """The sink the options ask for, or a usage error's message."""
+    ports = {"grpc_port": args.grpc_port, "web_port": args.web_port}
+    if args.save is not None:
+        return output.Sink("save", args.save, **ports)
+    if args.serve:
+        return output.Sink("serve", **ports)
+    if args.spawn or output.has_display():
+        if not output.has_display() and sys.platform.startswith("linux"):
+            return "--spawn needs a display ($DISPLAY or $WAYLAND_DISPLAY); use --save or --serve"
+        return output.Sink("spawn", **ports)
+    return output.Sink("save", default_path, **ports)
+
+
+def run(args: argparse.Namespace) -> int:
+    if (args.episode is None) == (args.where is None):
+        return _usage("give one EPISODE file, or --where COND to select steps from the index")
+    if args.model is not None:
+        predictions.model_module()  # fail fast when analysis.model is not there
+    if args.where is not None:
+        return _run_where(args)
+    return _run_episode(args)
+
+
+def _run_episode(args: argparse.Namespace) -> int:
+    path: Path = args.episode
+    sink = _sink(args, path.with_suffix(".rrd"))
+    if isinstance(sink, str):
+        return _usage(sink)
+    ep = episode.load(path)
+    if ep.loss:
+        _warn(ep.loss)
+    key, shown = ep.seed, None
+    if args.db is not None:
+        con = selection.connect(args.db)
+        try:
+            found = selection.episode_id_of(con, args.db, path)
+            if found is None:
+                _warn(f"{path} is not in the index {args.db}; showing no predictions from it")
+            else:
+                key = found
+                shown, note = predictions.from_index(con)
+                if note:
+                    _warn(note)
+        finally:
+            con.close()
+    if args.model is not None:
+        shown = predictions.from_model(args.model, [(key, path)])
+    rec, url = output.open_recording(
+        sink,
+        name=f"episode {ep.seed} ({path.name})",
+        rec_id=output.recording_id("episode", ep.content_hash),
+        blueprint=default_blueprint(),
+    )
+    recording.log_episode(rec, ep, key=key, predictions=shown)
+    labels = {(key, s.index): s.label for s in ep.steps}
+    summary = f"{_count(len(ep.steps), 'step')} of episode {ep.seed}" + _verdicts(shown, labels)
+    return _finish(rec, sink, url, summary)
+
+
+def _run_where(args: argparse.Namespace) -> int:
+    db: Path = args.db if args.db is not None else Path(DEFAULT_DB)
+    sink = _sink(args, db.parent / PLAYLIST_NAME)
+    if isinstance(sink, str):
+        return _usage(sink)
+    con = selection.connect(db)
+    try:
+        chosen = selection.select(con, db, args.where)
+        shown, note = predictions.from_index(con)
+    except query.SqlError as e:
+        print(f"{PROG}: {e}", file=sys.stderr, flush=True)
+        return 2
+    finally:
+        con.close()
+    if note:
+        _warn(note)
+    if not chosen:
+        raise KnotlogError(f"no indexed step matches {args.where!r}")
+    episodes: dict[Path, episode.Episode] = {}
+    ids: dict[Path, int] = {}
+    for item in chosen:
+        if item.path in ids:
+            continue
+        ids[item.path] = item.episode_id
+        try:
+            episodes[item.path] = episode.load(item.path)
+        except KnotlogError as e:
+            n = sum(1 for c in chosen if c.path == item.path)
+            _warn(f"{e}; skipping its {_count(n, 'selected step')}")
+    if args.model is not None:
+        shown = predictions.from_model(args.model, [(ids[p], p) for p in episodes])
+    playlist = []
+    for item in chosen:
+        ep = episodes.get(item.path)
+        if ep is None:
+            continue
+        step = next((s for s in ep.steps if s.index == item.step), None)
+        if step is None:
+            _warn(f"{item.path}: step {item.step} is not in the file (re-index it); skipping it")
+            continue
+        playlist.append((item.episode_id, ep, step))
+    if not playlist:
+        raise KnotlogError(f"none of the {len(chosen)} selected steps could be read")
+    parts = [f"{ep.content_hash}:{step.index}" for _, ep, step in playlist]
+    rec, url = output.open_recording(
+        sink,
+        name=f"steps where {args.where}",
+        rec_id=output.recording_id("steps", args.where, *parts),
+        blueprint=default_blueprint(playlist=True),
+    )
+    at_ns = 0
+    for ordinal, (key, ep, step) in enumerate(playlist):
+        at_ns = recording.log_step(
+            rec, ep, step, key=key, predictions=shown, at_ns=at_ns, sequence=ordinal
+        )
+    labels = {(key, step.index): step.label for key, _, step in playlist}
+    summary = (
+        f"{_count(len(playlist), 'step')} of {_count(len({k for k, _, _ in playlist}), 'episode')} "
+        f"where {args.where}" + _verdicts(shown, labels)
+    )
+    return _finish(rec, sink, url, summary)
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def _verdicts(shown: texts.Predictions | None, labels: dict[tuple[int, int], str]) -> str:
+    if not shown:
+        return ""
+    right, wrong = texts.counts(shown, labels)
+    return f"; predictions: {right} right, {wrong} wrong, {len(labels) - right - wrong} none"
+
+
+def _finish(rec: rr.RecordingStream, sink: output.Sink, url: str | None, summary: str) -> int:
+    if sink.kind == "serve":
+        assert url is not None
+        print(summary, flush=True)
+        return output.serve_until_interrupted(rec, url)
+    output.close(rec)
+    if sink.kind == "save":
+        assert sink.path is not None
+        size = sink.path.stat().st_size
+        print(f"wrote {sink.path} ({size / 1e6:.1f} MB): {summary}", flush=True)
+    else:
+        print(f"sent to the rerun viewer: {summary}", flush=True)
+    return 0

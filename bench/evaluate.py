@@ -1,0 +1,144 @@
+"""Evaluation benchmarks: the paper's full protocol (Table 1: 20 90-10 splits for three
+values of C, leave-one-out for two) for TSC and VFH, on the default dataset and on 3,000
+synthetic steps of the same widths, and the exact fast path against plain LIBSVM.
+
+`python -m bench.evaluate` (part of `just bench`). The default dataset is the one `just
+demo` records and featurises (logs/default/index.duckdb); without it that part is skipped
+with a note. The baseline, measured in the same run: the same SVM fits on the raw
+features (`SVC(kernel="linear")` on 39,600 TSC values per step) instead of their span
+coordinates (analysis.learn.span), which give the same decisions. On 3,000 steps the
+leave-one-out rows are timed on a sample of their folds and scaled to all of them.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.evaluate import paper
+from analysis.evaluate.fits import cross_folds
+from analysis.evaluate.prepared import Prepared, prepare
+from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
+from analysis.features.vfh import N_VFH
+from analysis.learn import dataset
+from analysis.learn.dataset import Block
+from analysis.learn.span import span_coordinates
+from analysis.learn.svm import make_svm
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_DB = REPO / "logs" / "default" / "index.duckdb"
+TARGET_S = 60.0
+LARGE_STEPS = 3000
+LOOCV_SAMPLE = 60  # folds timed per C on the large dataset
+BASELINE_SPLITS = 5  # raw-feature fits timed per comparison
+
+
+class Bar:
+    def advance(self, n: int = 1) -> None:
+        pass
+
+
+def _row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _fits_s(data: Prepared, y: NDArray[np.str_], splits: list, C: float) -> float:
+    started = time.perf_counter()
+    for _ in cross_folds(make_svm(C, data.blocks), data.X, y, splits, bar=Bar(), workers=1):
+        pass
+    return time.perf_counter() - started
+
+
+def bench_default() -> None:
+    if not DEFAULT_DB.is_file():
+        print(f"{DEFAULT_DB} is missing: run `just demo` first; default-dataset rows skipped.\n")
+        return
+    data = dataset.load(DEFAULT_DB, ("tsc", "vfh"))
+    started = time.perf_counter()
+    sets = prepare(data, ("tsc", "vfh"))
+    prepare_s = time.perf_counter() - started
+    started = time.perf_counter()
+    rows = paper.run(sets, data.labels, EvaluationSettings(), Bar())
+    protocol_s = time.perf_counter() - started
+    n_fits = paper.n_fits(data.n_steps, 2)
+    # Baseline: the same 90-10 fits on the raw TSC features.
+    raw = Prepared("tsc", data.features["tsc"].values, data.features["tsc"].blocks, 0)
+    splits = paper.ninety_ten_splits(data.n_steps, 0)[:BASELINE_SPLITS]
+    raw_s = _fits_s(raw, data.labels, splits, 0.01)
+    span_s = _fits_s(sets["tsc"], data.labels, splits, 0.01)
+    print(f"Paper protocol, TSC and VFH, default dataset ({data.n_steps} steps, {n_fits} fits)\n")
+    print(_row(["quantity", "seconds", "target"]))
+    print(_row(["---", "---:", "---"]))
+    print(_row(["span coordinates of both sets (once)", f"{prepare_s:.2f}", ""]))
+    verdict = "met" if prepare_s + protocol_s <= TARGET_S else "missed"
+    print(_row(["full protocol (5 rows x 2 sets)", f"{protocol_s:.1f}",
+                f"<= {TARGET_S:.0f} s with prepare: {verdict}"]))  # fmt: skip
+    print()
+    print(f"One TSC fit + prediction (90-10, C = 0.01), mean of {BASELINE_SPLITS}\n")
+    print(_row(["features", "ms / fit", "ratio to raw"]))
+    print(_row(["---", "---:", "---:"]))
+    print(_row(["raw, 39,600 values (baseline)", f"{1e3 * raw_s / len(splits):.0f}", "1.00"]))
+    width = sets["tsc"].X.shape[1]
+    per_fit_ms = 1e3 * span_s / len(splits)
+    print(_row([f"span coordinates, {width} values", f"{per_fit_ms:.0f}", f"{span_s / raw_s:.3f}"]))
+    tsc = {r.protocol + f" C={r.C:g}": f"{100 * r.errors['tsc']:.1f}%" for r in rows}
+    print(f"\n(TSC errors: {tsc})\n")
+
+
+def _synthetic(n: int, seed: int) -> tuple[dict[str, Prepared], NDArray[np.str_]]:
+    """TSC-wide and VFH-wide features of `n` steps in 7 classes: sparse non-negative
+    histograms around class prototypes, like shape contexts."""
+    rng = np.random.default_rng(seed)
+    classes = np.array([f"c{i}" for i in range(7)])
+    y = classes[rng.integers(0, 7, n)]
+    sets = {}
+    for name, width, blocks in (
+        ("tsc", 39_600, (Block("tsc_left", 0, 19_800), Block("tsc_right", 19_800, 39_600))),
+        ("vfh", N_VFH + 62, (Block("vfh", 0, N_VFH), Block("traj", N_VFH, N_VFH + 62))),
+    ):
+        prototypes = rng.random((7, width)) * (rng.random((7, width)) < 0.05)
+        codes = np.searchsorted(classes, y)
+        values = prototypes[codes] + 0.5 * rng.random((n, width)) * (rng.random((n, width)) < 0.03)
+        X, reduced = span_coordinates(values, blocks)
+        del values
+        sets[name] = Prepared(name, X, reduced, width)
+    return sets, y
+
+
+def bench_large() -> None:
+    started = time.perf_counter()
+    sets, y = _synthetic(LARGE_STEPS, 0)
+    prepare_s = time.perf_counter() - started
+    ninety_ten = paper.ninety_ten_splits(LARGE_STEPS, 0)
+    loocv = paper.loocv_splits(LARGE_STEPS)
+    sample = [loocv[i] for i in np.linspace(0, LARGE_STEPS - 1, LOOCV_SAMPLE).astype(int)]
+    print(f"Paper protocol, TSC and VFH, {LARGE_STEPS:,} synthetic steps\n")
+    print(_row(["part", "fits", "seconds", "how"]))
+    print(_row(["---", "---:", "---:", "---"]))
+    print(_row(["synthesise + span coordinates", "", f"{prepare_s:.1f}", "measured"]))
+    total = prepare_s
+    for C in PAPER_90_10_C:
+        seconds = sum(_fits_s(sets[n], y, ninety_ten, C) for n in sets)
+        total += seconds
+        print(_row([f"90-10, C = {C:g}", "40", f"{seconds:.1f}", "measured"]))
+    for C in PAPER_LOOCV_C:
+        seconds = sum(_fits_s(sets[n], y, sample, C) for n in sets) * LARGE_STEPS / LOOCV_SAMPLE
+        total += seconds
+        print(_row([f"LOOCV, C = {C:g}", f"{2 * LARGE_STEPS:,}", f"{seconds:.0f}",
+                    f"{2 * LOOCV_SAMPLE} folds timed, scaled"]))  # fmt: skip
+    print(_row(["full protocol", "", f"{total:.0f}", f"{total / 60:.1f} min"]))
+    print()
+
+
+def main() -> None:
+    bench_default()
+    if "--skip-large" not in sys.argv:
+        bench_large()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,136 @@
+"""The evaluation's parts on arrays: the paper's splits, the max-category column, the
+exact fast path, block scaling, the interval and the permutation control."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from analysis.evaluate import controls, nested, paper
+from analysis.evaluate.prepared import Prepared, majority_error, strata
+from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
+from analysis.learn.dataset import Block
+from analysis.learn.scaling import BlockScaler
+from analysis.learn.span import span_coordinates
+from analysis.learn.svm import make_svm
+
+
+class Bar:
+    def __init__(self) -> None:
+        self.done = 0
+
+    def advance(self, n: int = 1) -> None:
+        self.done += n
+
+
+def clusters(
+    n: int, d: int, classes: int, *, seed: int, noise: float = 1.0, majority: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy class clusters; the first `majority` steps are all of class c0."""
+    rng = np.random.default_rng(seed)
+    y = np.array([f"c{i % classes}" for i in rng.permutation(n)])
+    y[:majority] = "c0"
+    centres = rng.normal(size=(classes, d))
+    X = centres[[int(c[1:]) for c in y]] + noise * rng.normal(size=(n, d))
+    return X, y
+
+
+@pytest.mark.parametrize("n_steps", [297, 305, 41])
+def test_the_paper_protocol_has_twenty_90_10_splits_and_one_split_per_step_for_loocv(
+    n_steps: int,
+) -> None:
+    rows = paper.trials(n_steps, seed=0)
+    assert [(p, C) for p, C, _ in rows] == [("90-10", C) for C in PAPER_90_10_C] + [
+        ("loocv", C) for C in PAPER_LOOCV_C
+    ]
+    ninety_ten = rows[0][2]
+    assert len(ninety_ten) == 20
+    for train, test in ninety_ten:
+        assert len(test) == int(np.ceil(0.1 * n_steps))
+        assert len(train) == n_steps - len(test)
+        assert set(train).isdisjoint(test) and len(set(train) | set(test)) == n_steps
+    assert all(r[2] is ninety_ten for r in rows[:3])  # every C on the same splits
+    loocv = rows[3][2]
+    assert len(loocv) == n_steps and sorted(int(t[0]) for _, t in loocv) == list(range(n_steps))
+    assert paper.n_fits(n_steps, 2) == 2 * (3 * 20 + 2 * n_steps)
+
+
+def test_the_splits_depend_on_the_seed_only() -> None:
+    a = paper.ninety_ten_splits(100, 3)
+    b = paper.ninety_ten_splits(100, 3)
+    c = paper.ninety_ten_splits(100, 4)
+    assert all((x[1] == y[1]).all() for x, y in zip(a, b, strict=True))
+    assert any((x[1] != y[1]).any() for x, y in zip(a, c, strict=True))
+
+
+def test_the_max_category_column_is_the_error_of_always_guessing_the_majority_class() -> None:
+    X, y = clusters(60, 5, 3, seed=1, noise=0.3, majority=25)
+    data = Prepared("traj", X, (Block("traj", 0, 5),), 5)
+    rows = paper.run({"traj": data}, y, EvaluationSettings(seed=2), Bar())
+    for row, (_, _, splits) in zip(rows, paper.trials(len(y), 2), strict=True):
+        expected = []
+        for train, test in splits:
+            guess = Counter(y[train].tolist()).most_common(1)[0][0]
+            expected.append(np.mean(y[test] != guess))
+        assert row.max_category == pytest.approx(np.mean(expected))
+        if row.C >= 0.1:  # the clusters are learnable (small C underfits 5 features)
+            assert row.errors["traj"] < row.max_category
+
+
+def test_majority_ties_go_to_the_first_label_in_sorted_order() -> None:
+    assert majority_error(np.array(["b", "a", "b", "a"]), np.array(["a", "b"])) == 0.5
+    assert majority_error(np.array(["b", "a", "b", "a"]), np.array(["a", "a"])) == 0.0
+
+
+def test_span_coordinates_give_the_same_svm_decisions_as_the_raw_features() -> None:
+    X, y = clusters(40, 600, 3, seed=3, noise=3.0)
+    X[:, :300] *= 50.0
+    blocks = (Block("a", 0, 300), Block("b", 300, 600))
+    R, reduced = span_coordinates(X, blocks)
+    assert R.shape == (40, 80) and [b.n_features for b in reduced] == [300, 300]
+    np.testing.assert_allclose(
+        R[:, :40] @ R[:, :40].T, X[:, :300] @ X[:, :300].T, rtol=1e-9, atol=1e-6
+    )
+    train, test = np.arange(30), np.arange(30, 40)
+    for C in (1e-4, 1e-2, 1.0):
+        raw = make_svm(C, blocks).fit(X[train], y[train])
+        fast = make_svm(C, reduced).fit(R[train], y[train])
+        np.testing.assert_array_equal(raw.predict(X[test]), fast.predict(R[test]))
+        np.testing.assert_allclose(
+            raw.decision_function(X[test]), fast.decision_function(R[test]), rtol=1e-6, atol=1e-8
+        )
+
+
+def test_block_scaling_gives_each_block_unit_rms_from_the_training_part_only() -> None:
+    X = np.hstack([np.full((4, 2), 10.0), np.full((4, 3), 0.5)])
+    scaler = BlockScaler([(0, 2), (2, 5)]).fit(X[:2])
+    np.testing.assert_allclose(scaler.scale_, [0.1, 0.1, 2.0, 2.0, 2.0])
+    np.testing.assert_allclose(scaler.transform(X * 2)[0], [2.0, 2.0, 2.0, 2.0, 2.0])
+    with pytest.raises(ValueError, match="do not tile"):
+        BlockScaler([(0, 2)]).fit(X)
+
+
+def test_the_corrected_interval_is_wider_than_the_naive_one_and_contains_the_mean() -> None:
+    values = np.array([0.2, 0.25, 0.3, 0.22, 0.28])
+    interval = nested.corrected_interval(values, test_share=0.2)
+    naive = 2.776 * values.std(ddof=1) / np.sqrt(5)
+    assert interval.low < values.mean() < interval.high
+    assert interval.high - values.mean() > naive
+
+
+def test_rare_classes_are_stratified_with_the_majority() -> None:
+    y = np.array(["a"] * 5 + ["b"] * 3 + ["c"])
+    assert strata(y, 2).tolist() == ["a"] * 5 + ["b"] * 3 + ["a"]
+
+
+def test_on_shuffled_labels_the_pipeline_comes_out_near_the_max_category_error() -> None:
+    X, y = clusters(90, 20, 3, seed=5, noise=0.8, majority=30)
+    data = {"traj": Prepared("traj", X, (Block("traj", 0, 20),), 20)}
+    settings = EvaluationSettings(outer_repeats=1, permutations=3, C_grid=(0.01, 1.0), seed=1)
+    real = nested.run_one(data["traj"], y, nested.outer_splits(y, settings, 1), settings, Bar())
+    control = controls.run(data, y, settings, Bar())["traj"]
+    assert real.error < 0.2 < real.max_category
+    assert abs(control.error - control.max_category) < 0.12
+    assert len(control.errors) == 3

@@ -1,0 +1,170 @@
+"""`knotlog review --db FILE --where COND`: every matching step replayed under its own
+entity, one after another; bad conditions; predictions from the index's table."""
+
+from __future__ import annotations
+
+import itertools
+import shutil
+from pathlib import Path
+
+import duckdb
+import pytest
+from index_support import copy_episodes, knotlog
+from test_review_episode import read_rrd, verify
+
+from recorder.cli import main
+
+
+@pytest.fixture(scope="module")
+def db(recorded_one_worker: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    logs = tmp_path_factory.mktemp("review-index") / "logs"
+    copy_episodes(recorded_one_worker, logs)
+    path = logs / "index.duckdb"
+    assert main(["index", str(logs), "--db", str(path), "--progress", "never"]) == 0
+    return path
+
+
+def _expected(db: Path, where: str) -> list[tuple[int, int]]:
+    with duckdb.connect(str(db), read_only=True) as con:
+        rows = con.execute(
+            f"SELECT episode_id, step FROM steps WHERE {where} ORDER BY episode_id, step"
+        ).fetchall()
+    return [(int(e), int(s)) for e, s in rows]
+
+
+def _roots(entities: set[str]) -> set[str]:
+    return {e.split("/")[2] for e in entities if e.startswith("/steps/")}
+
+
+def test_where_replays_each_matching_step_under_its_own_entity(
+    db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    where = "step = 1 OR attempted = 'straighten'"
+    expected = _expected(db, where)
+    assert len(expected) >= 2
+    rrd_path = tmp_path / "where.rrd"
+    run = knotlog(capsys, "review", "--db", str(db), "--where", where, "--save", str(rrd_path))
+    assert run.code == 0, run.err
+    assert f"{len(expected)} steps of" in run.out
+    verify(rrd_path)
+    rrd = read_rrd(rrd_path)
+    assert _roots(rrd.entities) == {f"ep{e}_s{s}" for e, s in expected}
+    spans = []
+    for ordinal, (e, s) in enumerate(expected):
+        root = f"/steps/ep{e}_s{s}"
+        assert f"{root}/world/rope/links" in rrd.entities
+        assert f"{root}/world/grippers/left/jaws" in rrd.entities
+        (text,) = [t for _, t in rrd.texts[f"{root}/log"]]
+        assert f"episode {e} step {s}: attempted " in text and ", label " in text
+        times = rrd.times[f"{root}/world/rope/links"]
+        assert set(rrd.steps[f"{root}/world/rope/links"]) == {ordinal}
+        spans.append((min(times), max(times)))
+    # played one after another: no two steps overlap on sim_time
+    assert all(a[1] < b[0] for a, b in itertools.pairwise(spans))
+
+
+def test_a_bad_where_is_duckdbs_message_on_one_line_and_exit_2(
+    db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for where in ("no_such_column = 1", "label = ", "1 = 1; DROP TABLE steps"):
+        run = knotlog(
+            capsys, "review", "--db", str(db), "--where", where, "--save", str(tmp_path / "x.rrd")
+        )
+        assert run.code == 2, where
+        assert run.err.startswith("knotlog: ") and run.err.count("\n") == 1, run.err
+        assert "Traceback" not in run.err
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_a_where_matching_nothing_is_one_line_and_exit_1(
+    db: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = knotlog(capsys, "review", "--db", str(db), "--where", "label = 'no such label'")
+    assert run.code == 1 and run.err.count("\n") == 1 and "no indexed step matches" in run.err
+
+
+def test_predictions_in_the_index_are_shown_right_or_wrong(
+    db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    copy = tmp_path / "logs"
+    shutil.copytree(db.parent, copy)
+    copied = copy / db.name
+    with duckdb.connect(str(copied)) as con:
+        steps = con.execute("SELECT episode_id, step, label FROM steps ORDER BY 1, 2").fetchall()
+        con.execute(
+            "CREATE TABLE predictions (model_hash VARCHAR, episode_id BIGINT, step INTEGER, "
+            "predicted VARCHAR, confidence DOUBLE)"
+        )
+        (e0, s0, label0), (e1, s1, label1) = steps[0], steps[1]
+        wrong = "failure" if label1 != "failure" else "straighten"
+        con.execute(
+            "INSERT INTO predictions VALUES ('m1', ?, ?, ?, 0.8), ('m1', ?, ?, ?, 0.3)",
+            [e0, s0, label0, e1, s1, wrong],
+        )
+    rrd_path = tmp_path / "predicted.rrd"
+    where = f"(episode_id, step) IN (({e0}, {s0}), ({e1}, {s1}))"
+    run = knotlog(capsys, "review", "--db", str(copied), "--where", where, "--save", str(rrd_path))
+    assert run.code == 0, run.err
+    assert "predictions: 1 right, 1 wrong" in run.out
+    rrd = read_rrd(rrd_path)
+    (first,) = [t for _, t in rrd.texts[f"/steps/ep{e0}_s{s0}/log"]]
+    (second,) = [t for _, t in rrd.texts[f"/steps/ep{e1}_s{s1}/log"]]
+    assert first.endswith(f"predicted {label0} (confidence 0.80): right")
+    assert second.endswith(f"predicted {wrong} (confidence 0.30): wrong")
+
+
+def test_an_episode_reviewed_with_its_index_takes_the_indexs_predictions(
+    db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    copy = tmp_path / "logs"
+    shutil.copytree(db.parent, copy)
+    copied = copy / db.name
+    with duckdb.connect(str(copied)) as con:
+        episode_id, path, step, label = con.execute(
+            "SELECT e.episode_id, e.path, s.step, s.label FROM steps s JOIN episodes e "
+            "USING (episode_id) ORDER BY 1, 3 LIMIT 1"
+        ).fetchone() or (0, "", 0, "")
+        con.execute(
+            "CREATE TABLE predictions AS SELECT 'm' AS model_hash, ?::BIGINT AS episode_id, "
+            "?::INTEGER AS step, ? AS predicted, 0.5::DOUBLE AS confidence",
+            [episode_id, step, label],
+        )
+    rrd_path = tmp_path / "one.rrd"
+    run = knotlog(capsys, "review", str(copy / path), "--db", str(copied), "--save", str(rrd_path))
+    assert run.code == 0, run.err
+    texts = [t for _, t in read_rrd(rrd_path).texts["/log"]]
+    assert texts[0].startswith(f"episode {episode_id} step {step}: ")
+    assert texts[0].endswith("(confidence 0.50): right")
+
+
+def test_a_trained_model_file_gives_every_replayed_step_a_prediction(
+    db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    copy = tmp_path / "logs"
+    shutil.copytree(db.parent, copy)
+    copied, model = copy / db.name, tmp_path / "traj.knotlog-model"
+    assert knotlog(capsys, "features", "--db", str(copied), "--kind", "traj").code == 0
+    trained = knotlog(
+        capsys, "train", "--db", str(copied), "--features", "traj", "--out", str(model)
+    )
+    if trained.code != 0:
+        pytest.skip(f"the small recording trains no model: {trained.err.strip()}")
+    rrd_path = tmp_path / "model.rrd"
+    run = knotlog(
+        capsys,
+        "review",
+        "--db",
+        str(copied),
+        "--where",
+        "true",
+        "--model",
+        str(model),
+        "--save",
+        str(rrd_path),
+    )
+    assert run.code == 0, run.err
+    assert ", 0 none" in run.out
+    rrd = read_rrd(rrd_path)
+    texts = [t for e, lines in rrd.texts.items() if e.endswith("/log") for _, t in lines]
+    assert len(texts) == len(_expected(db, "true"))
+    assert all("; predicted " in t and t.endswith((": right", ": wrong")) for t in texts)
