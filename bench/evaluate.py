@@ -6,7 +6,8 @@ synthetic steps of the same widths, and the exact fast path against plain LIBSVM
 demo` records and featurises (logs/default/index.duckdb); without it that part is skipped
 with a note. The baseline, measured in the same run: the same SVM fits on the raw
 features (`SVC(kernel="linear")` on 39,600 TSC values per step) instead of their span
-coordinates (analysis.learn.span), which give the same decisions. On 3,000 steps the
+coordinates (analysis.learn.span), which give the same decisions. The large dataset is
+`just study`'s (logs/study) when it is there, else 3,000 synthetic steps; its
 leave-one-out rows are timed on a sample of their folds and scaled to all of them.
 """
 
@@ -31,6 +32,7 @@ from analysis.learn.svm import make_svm
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DB = REPO / "logs" / "default" / "index.duckdb"
+STUDY_DB = REPO / "logs" / "study" / "index.duckdb"
 TARGET_S = 60.0
 LARGE_STEPS = 3000
 LOOCV_SAMPLE = 60  # folds timed per C on the large dataset
@@ -111,24 +113,30 @@ def _synthetic(n: int, seed: int) -> tuple[dict[str, Prepared], NDArray[np.str_]
 
 def bench_large() -> None:
     started = time.perf_counter()
-    sets, y = _synthetic(LARGE_STEPS, 0)
+    if STUDY_DB.is_file():
+        data = dataset.load(STUDY_DB, ("tsc", "vfh"))
+        sets, y, what = prepare(data, ("tsc", "vfh")), data.labels, "steps of logs/study"
+    else:
+        sets, y = _synthetic(LARGE_STEPS, 0)
+        what = "synthetic steps (no logs/study: `just study` records real ones)"
     prepare_s = time.perf_counter() - started
-    ninety_ten = paper.ninety_ten_splits(LARGE_STEPS, 0)
-    loocv = paper.loocv_splits(LARGE_STEPS)
-    sample = [loocv[i] for i in np.linspace(0, LARGE_STEPS - 1, LOOCV_SAMPLE).astype(int)]
-    print(f"Paper protocol, TSC and VFH, {LARGE_STEPS:,} synthetic steps\n")
+    n = len(y)
+    ninety_ten = paper.ninety_ten_splits(n, 0)
+    loocv = paper.loocv_splits(n)
+    sample = [loocv[i] for i in np.linspace(0, n - 1, LOOCV_SAMPLE).astype(int)]
+    print(f"Paper protocol, TSC and VFH, {n:,} {what}\n")
     print(_row(["part", "fits", "seconds", "how"]))
     print(_row(["---", "---:", "---:", "---"]))
-    print(_row(["synthesise + span coordinates", "", f"{prepare_s:.1f}", "measured"]))
+    print(_row(["load or synthesise + span coordinates", "", f"{prepare_s:.1f}", "measured"]))
     total = prepare_s
     for C in PAPER_90_10_C:
-        seconds = sum(_fits_s(sets[n], y, ninety_ten, C) for n in sets)
+        seconds = sum(_fits_s(sets[k], y, ninety_ten, C) for k in sets)
         total += seconds
         print(_row([f"90-10, C = {C:g}", "40", f"{seconds:.1f}", "measured"]))
     for C in PAPER_LOOCV_C:
-        seconds = sum(_fits_s(sets[n], y, sample, C) for n in sets) * LARGE_STEPS / LOOCV_SAMPLE
+        seconds = sum(_fits_s(sets[k], y, sample, C) for k in sets) * n / LOOCV_SAMPLE
         total += seconds
-        print(_row([f"LOOCV, C = {C:g}", f"{2 * LARGE_STEPS:,}", f"{seconds:.0f}",
+        print(_row([f"LOOCV, C = {C:g}", f"{2 * n:,}", f"{seconds:.0f}",
                     f"{2 * LOOCV_SAMPLE} folds timed, scaled"]))  # fmt: skip
     print(_row(["full protocol", "", f"{total:.0f}", f"{total / 60:.1f} min"]))
     print()

@@ -22,6 +22,9 @@ from recorder.trajectory import StepPlan
 from recorder.world import World
 
 EPISODES_PER_BASE_SEED = 100_000
+MIN_COVERAGE = 0.9  # of the footprint explained by the skeleton, to trust what is seen
+MIN_LENGTH_SEEN = 0.85  # of the rope's first-seen length
+MAX_BLIND_RETRIES = 1  # retries on a rope the camera cannot read (see _next_primitive)
 
 
 def episode_seed(base_seed: int, index: int) -> int:
@@ -37,6 +40,7 @@ class _Eyes:
     def __init__(self, camera: cam.Camera, settings: EpisodeSettings, rng: np.random.Generator):
         self.camera, self.settings, self.rng = camera, settings, rng
         self.standing_xy: NDArray[np.float64] | None = None
+        self.rope_length_m: float | None = None  # as first seen: the fresh rope is untangled
 
     def look(self, world: World, *, images: bool) -> tuple[Scene, cam.RGBDFrame | None]:
         frame = cam.render(
@@ -57,19 +61,43 @@ class _Eyes:
         if not first_is_standing:
             rope = rope.reversed()
         self.standing_xy = rope.ends_in_world[0, :2].copy()
+        if self.rope_length_m is None:
+            self.rope_length_m = rope.length_m
         scene = Scene(points, rope, analyse(rope.skeleton_in_world))
         return scene, (frame if images else None)
 
+    def readable(self, scene: Scene) -> bool:
+        """Whether the skeleton explains what the camera sees: it covers nearly all of the
+        rope's footprint and is nearly as long as the rope was in the first picture."""
+        length = self.rope_length_m or scene.rope.length_m
+        return (
+            scene.rope.coverage >= MIN_COVERAGE and scene.rope.length_m >= MIN_LENGTH_SEEN * length
+        )
 
-def _next_primitive(progress: int, last_failed: bool, perceived: Topology) -> int | None:
+
+def _next_primitive(
+    progress: int, last_failed: bool, perceived: Topology, *, readable: bool = True
+) -> int | None:
     """The primitive to try next, or None when the rope is in no state a primitive starts
-    from. The sequence moves on after a success. After a failure it retries while the rope
-    shows the crossings that primitive starts from, starts over from `straighten` when the
-    rope shows no crossing, and gives up otherwise."""
-    if not last_failed or perceived.n_crossings == SEQUENCE[progress].crossings_expected:
+    from. The sequence moves on after a success. After a failure the robot goes back to
+    the latest primitive of the sequence (up to the failed one) that starts from the
+    crossings it sees: it retries the failed one, starts over from `straighten` when the
+    rope shows no crossing, and gives up when it sees no such state, or when it cannot
+    read the rope well enough to trust what it sees (a tangle it only partly traced) and
+    the failed primitive needs to (all but `tighten`)."""
+    if not last_failed:
+        return progress
+    if not readable:
+        # Only a primitive that plans from the footprint alone can act on a tangle the
+        # camera cannot read: a knot that was pulled on is pulled on again.
+        return progress if not SEQUENCE[progress].needs_skeleton else None
+    if perceived.n_crossings == SEQUENCE[progress].crossings_expected:
         return progress
     if perceived.n_crossings == 0:
-        return 0
+        return 0  # lay the rope out again before the next loop
+    for index in range(progress - 1, 0, -1):
+        if SEQUENCE[index].crossings_expected == perceived.n_crossings:
+            return index
     return None
 
 
@@ -87,7 +115,7 @@ def run_episode(
         world.settle()
         eyes = _Eyes(cam.Camera.overhead(), settings, camera_rng)
         standing_link: int | None = None
-        progress, failures, last_failed = 0, 0, False
+        progress, failures, last_failed, blind_retries = 0, 0, False, 0
         for step in range(settings.max_steps):
             start_ns = world.time_ns
             try:
@@ -99,7 +127,12 @@ def run_episode(
                 d0 = np.linalg.norm(links[0, :2] - scene.rope.ends_in_world[0, :2])
                 d1 = np.linalg.norm(links[-1, :2] - scene.rope.ends_in_world[0, :2])
                 standing_link = 0 if d0 <= d1 else -1
-            index = _next_primitive(progress, last_failed, scene.topology)
+            readable = eyes.readable(scene)
+            if last_failed and not readable:
+                blind_retries += 1  # acting on a rope it cannot read: once, not again
+                if blind_retries > MAX_BLIND_RETRIES:
+                    return
+            index = _next_primitive(progress, last_failed, scene.topology, readable=readable)
             if index is None:
                 return  # tangled in a way no primitive starts from: the episode ends here
             primitive = SEQUENCE[index]

@@ -140,7 +140,52 @@ def _order(flat: Array, radius: float) -> tuple[Array, Kinds]:
     """Centreline in the table plane from one end to the other, ~5 mm apart, and what
     each of its points is: on a strand, across a crossing, or hidden under one."""
     xy = flat[:, :2]
-    junction = _junctions(xy, radius)
+    # Up to four readings of the crossings: as found, or with the flat stretches that run
+    # on from a crossing split off it; each with and without tips ending in crossings.
+    # The chain that explains the most of the footprint wins (by 2 %: else the first).
+    best: tuple[float, Array, Kinds] | None = None
+    raised = flat[:, 2] > 3 * radius
+    for junction in _junction_readings(xy, radius, raised):
+        for tips in (True, False):
+            path, kind = _order_with(flat, junction, radius, tips=tips)
+            gap, _ = cKDTree(path).query(xy, distance_upper_bound=radius + 0.003)
+            explained = float(np.mean(np.isfinite(gap)))
+            if best is None or explained > best[0] + 0.02:
+                best = (explained, path, kind)
+    assert best is not None
+    return best[1], best[2]
+
+
+def _through_tip(end: _End, strands: list[Array], blob: Array, radius: float) -> Array | None:
+    """The far part of a tip that runs on into a crossing: the footprint straight ahead of
+    the end, to where the crossing's blob stops (a short strand of two points)."""
+    heading = _end_geometry(end, strands)[1]
+    p = _end_point(end, strands)
+    u = np.array([np.cos(heading), np.sin(heading)])
+    rel = blob - p
+    along, across = rel @ u, rel @ np.array([-u[1], u[0]])
+    ahead = (along > 0.01) & (along < 0.04) & (np.abs(across) < radius)
+    if not np.any(ahead):
+        return None
+    reach = float(along[ahead].max())
+    return np.array([p + (reach - _STEP_M) * u, p + reach * u])
+
+
+def _junction_readings(
+    xy: Array, radius: float, raised: NDArray[np.bool_]
+) -> list[NDArray[np.int64]]:
+    """The crossings as found, and (when it differs) with flat stretches split off."""
+    plain = _junctions(xy, radius)
+    split = _junctions(xy, radius, raised=raised)
+    return [plain] if np.array_equal(plain, split) else [plain, split]
+
+
+def _order_with(
+    flat: Array, junction: NDArray[np.int64], radius: float, *, tips: bool
+) -> tuple[Array, Kinds]:
+    """The chain for one reading of the crossings; with `tips`, a crossing with three
+    ends is read as a strand running through and a tip ending in it."""
+    xy = flat[:, :2]
     strands, meets = _strands(xy, junction)
     if not strands:
         raise RopeNotFound("the rope's footprint is all crossings")
@@ -153,10 +198,21 @@ def _order(flat: Array, radius: float) -> tuple[Array, Kinds]:
             strands[s] = np.vstack([tip[::-1], strands[s]] if side == 0 else [strands[s], tip])
             continue
         # A strand lying on another reaches well above a single strand's top.
-        pairs = _pair_at(ends, strands, bool(np.max(flat[junction == j, 2]) > 3 * radius))
+        inside = flat[junction == j]
+        raised = bool(np.max(inside[:, 2]) > 3 * radius)
+        centre = inside[:, :2].mean(axis=0) if tips else None
+        pairs = _pair_at(ends, strands, raised, centre=centre)
+        if tips and raised and len(ends) == 3 and len(pairs) == 2:
+            # A tip ending in a crossing: carry it on through, so the crossing is seen.
+            (tip_end,) = [e for e in ends if e not in pairs]
+            beyond = _through_tip(tip_end, strands, inside[:, :2], radius)
+            if beyond is not None:
+                strands.append(beyond)
+                new_end = (len(strands) - 1, 0)
+                pairs = {**pairs, tip_end: new_end, new_end: tip_end}
         partner.update(pairs)
         links = {frozenset(p) for p in pairs.items()}
-        if len(links) == 2 and len(ends) == 4:
+        if len(links) == 2 and len(ends) in (3, 4):
             lower = _under(list(links), strands, flat[(junction == j) & (flat[:, 2] > 3 * radius)])
             if lower is not None:
                 under.add(lower)
@@ -170,12 +226,16 @@ def _order(flat: Array, radius: float) -> tuple[Array, Kinds]:
     return _chain(strands, partner, under)
 
 
-def _junctions(xy: Array, radius: float) -> NDArray[np.int64]:
+def _junctions(
+    xy: Array, radius: float, raised: NDArray[np.bool_] | None = None
+) -> NDArray[np.int64]:
     """Label (>= 0) of the crossing each footprint point lies in, -1 if none.
 
     Within 1.2 cm a single strand is a band, narrow across; at an X the spread across
     is much larger. Cores are grown by 1.2 cm, so that the arms leaving a crossing, which
-    touch near its centre, come apart."""
+    touch near its centre, come apart. Strands lying side by side look wide too: where such
+    a flat stretch runs on from a crossing (the over strand's top is `raised`), it is split
+    off (see `_split_flat`), so the crossing keeps its four arms."""
     tree = cKDTree(xy)
     adj = tree.sparse_distance_matrix(tree, 0.012, output_type="coo_matrix").tocsr()
     adj.data[:] = 1.0
@@ -186,14 +246,57 @@ def _junctions(xy: Array, radius: float) -> NDArray[np.int64]:
     sxy = adj @ (xy[:, 0] * xy[:, 1]) / n - mx * my
     half = (sxx + syy) / 2
     minor = half - np.sqrt(np.maximum(half**2 - (sxx * syy - sxy**2), 0.0))
-    core = np.flatnonzero(minor > (0.96 * radius) ** 2)
+    wide = minor > (0.96 * radius) ** 2
+    core = np.flatnonzero(wide)
     label = np.full(len(xy), -1, dtype=np.int64)
     if len(core):
         grown = np.unique(np.concatenate(tree.query_ball_point(xy[core], 0.012)).astype(np.intp))
         # Link generously: the under strand can peek out between the over strand and
         # its parallax shadow, and that still belongs to the same crossing.
         label[grown] = _components(xy[grown], 0.01)
+        if raised is not None:
+            label = _split_flat(xy, label, wide, raised)
     return label
+
+
+_CROSSING_REACH_M = 0.012  # a crossing's footprint lies this close to its raised top
+
+
+def _split_flat(
+    xy: Array, label: NDArray[np.int64], wide: NDArray[np.bool_], raised: NDArray[np.bool_]
+) -> NDArray[np.int64]:
+    """Split off the flat part of junctions that hold a crossing.
+
+    A junction grown from a crossing and from strands lying side by side next to it (a
+    tip laid along the loop, a kink) is one blob, and its ends cannot be paired as a
+    crossing's. Its points farther than a crossing's reach from the raised top are cut
+    out: there, only the wide points grown a little (the side-by-side stretch) stay a
+    junction, each its own; the rest (the strands between) are free again."""
+    out = label.copy()
+    next_label = int(label.max()) + 1
+    for j in np.unique(label[label >= 0]):
+        member = np.flatnonzero(label == j)
+        top = member[raised[member]]
+        if len(top) < 3:
+            continue
+        d, _ = cKDTree(xy[top]).query(xy[member])
+        far = member[d > _CROSSING_REACH_M]
+        if len(far) == 0:
+            continue
+        out[far] = -1
+        core = far[wide[far]]
+        if len(core) == 0:
+            continue
+        near, _ = cKDTree(xy[core]).query(xy[far])
+        keep = far[near <= 0.006]
+        parts = _components(xy[keep], 0.01)
+        out[keep] = parts + next_label
+        next_label += int(parts.max()) + 1
+    # Relabel densely, in a fixed order.
+    used = np.unique(out[out >= 0])
+    remap = np.full(next_label, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    return np.where(out >= 0, remap[np.maximum(out, 0)], -1)
 
 
 def _strands(xy: Array, junction: NDArray[np.int64]) -> tuple[list[Array], dict[_End, int]]:
@@ -288,7 +391,9 @@ def _end_geometry(end: _End, strands: list[Array]) -> tuple[Array, float, float]
     return line[-1], outer, _wrap(outer - inner) / (4 * _STEP_M)
 
 
-def _pair_at(ends: list[_End], strands: list[Array], raised: bool) -> dict[_End, _End]:
+def _pair_at(
+    ends: list[_End], strands: list[Array], raised: bool, centre: Array | None = None
+) -> dict[_End, _End]:
     """Pair the strand ends around one junction.
 
     Two strands that cross alternate around the crossing (A, B, A, B), so a raised
@@ -307,6 +412,19 @@ def _pair_at(ends: list[_End], strands: list[Array], raised: bool) -> dict[_End,
             key=lambda e: float(np.linalg.norm(_end_point(e, strands) - _end_point(one, strands))),
         )
         return {one: near, near: one}
+    if len(ends) == 3 and raised and centre is not None:
+        # A crossing one of whose strands ends in it (a tip just tucked under or laid
+        # over): the strand that runs through leaves on the far side from where it came
+        # in; the third end is a tip.
+        angle = [np.arctan2(*(_end_point(e, strands) - centre)[::-1]) for e in ends]
+        sep, a, b = max(
+            (abs(_wrap(float(angle[i] - angle[k]))), i, k)
+            for i in range(3)
+            for k in range(i + 1, 3)
+            if ends[i][0] != ends[k][0]
+        )
+        if sep > np.radians(135.0):
+            return {ends[a]: ends[b], ends[b]: ends[a]}
     if len(ends) == 4 and raised:
         rel = np.array([_end_point(e, strands) for e in ends])
         rel -= rel.mean(axis=0)

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from recorder.perception import RopeEstimate, RopeNotFound, estimate_rope
+from recorder.topology import analyse
 
 Points = NDArray[np.float64]
 RADIUS = 0.005
@@ -296,3 +297,19 @@ def test_fast_enough() -> None:
         estimate_rope(cloud)
         times.append(time.perf_counter() - start)
     assert min(times) < 0.1  # typically ~20 ms
+
+
+@pytest.mark.parametrize("first_on_top", [True, False], ids=["tip-under", "tip-over"])
+def test_a_tip_ending_just_past_a_crossing_still_crosses(first_on_top: bool) -> None:
+    """A tip tucked under (or laid over) a strand and ending a centimetre beyond it leaves
+    a crossing with three arms: the strand runs through, the tip is carried on across."""
+    full = make_centreline(*SHAPES["loop"][:1], (first_on_top,))
+    dense, s = _resample(full, 0.001)
+    ((_, second),) = _crossings(dense[:, :2], s)
+    centre = dense[s <= second + 0.012]
+    est = estimate_rope(visible_cloud(centre))
+    assert est.coverage > 0.95
+    from_start = np.linalg.norm(est.ends_in_world[0, :2] - centre[0, :2]) < 0.03
+    seen = analyse(est.skeleton_in_world if from_start else est.skeleton_in_world[::-1])
+    # The first pass on top leaves the tip, the second pass, underneath: "ou".
+    assert seen.sequence == ("ou" if first_on_top else "uo")

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from recorder import camera as cam
-from recorder.episode import _Eyes, iter_episodes, run_episode
+from recorder.episode import _Eyes, _next_primitive, iter_episodes, run_episode
 from recorder.executor import execute
 from recorder.primitives import NAMES, REGISTRY, RopeState, Variation
 from recorder.records import LABEL_FAILURE, EpisodeSettings, StepResult
-from recorder.topology import analyse
+from recorder.topology import Topology, analyse
 from recorder.trajectory import StepPlan
 from recorder.world import World
 
@@ -45,10 +45,11 @@ def test_at_noise_zero_every_step_succeeds_and_the_episode_ends_in_an_overhand(
     assert results[-1].overhand
 
 
-@pytest.mark.parametrize("seed", [3, 7])
+@pytest.mark.parametrize("seed", [3, 7, 8])
 def test_a_nominal_episode_can_tie_the_overhand_end_to_end(seed: int) -> None:
-    """Episodes 3 and 7 are the nominal episodes known to tie the knot today: a regression
-    guard for the whole chain of camera, perception, six plans, physics and judge."""
+    """Episodes 3, 7 and 8 are the nominal episodes (of the first 12) known to tie the knot
+    today: a regression guard for the whole chain of camera, perception, six plans,
+    physics and judge."""
     results = nominal_episode(seed)
     assert [r.label for r in results] == list(NAMES), [(r.attempted, r.reason) for r in results]
     assert results[-1].overhand and results[-1].crossings_after == "uououo"
@@ -106,3 +107,25 @@ def test_the_default_dataset_has_a_quarter_to_two_fifths_failures_and_every_prim
     assert 0.25 <= labels[LABEL_FAILURE] / total <= 0.40, labels
     for name in NAMES:
         assert labels[name] / total >= 0.08, labels
+
+
+def _curls(n: int) -> Topology:
+    """Topology of a flat curve with `n` curls in a row: n crossings."""
+    t = np.linspace(-0.75 * np.pi, (2 * n - 2 + 0.75) * np.pi, 400) if n else np.arange(5.0)
+    xy = np.column_stack([0.6 * t - np.sin(t), -np.cos(t)]) if n else np.column_stack([t, t])
+    topology = analyse(np.column_stack([xy, np.linspace(0.0, 1.0, len(xy))]))
+    assert topology.n_crossings == n
+    return topology
+
+
+def test_the_episode_policy_goes_on_retries_goes_back_or_gives_up_on_what_it_sees() -> None:
+    index = {name: i for i, name in enumerate(NAMES)}
+    tuck, passing, tighten = index["tuck_under"], index["pass_through"], index["tighten"]
+    assert _next_primitive(tuck, False, _curls(3)) == tuck  # after a success: go on
+    assert _next_primitive(tuck, True, _curls(1)) == tuck  # retry from its start state
+    assert _next_primitive(passing, True, _curls(1)) == tuck  # back to the latest that fits
+    assert _next_primitive(passing, True, _curls(0)) == 0  # start over
+    assert _next_primitive(tuck, True, _curls(3)) is None  # no primitive starts from there
+    # A rope the camera cannot read is trusted only by a planner that needs no skeleton.
+    assert _next_primitive(passing, True, _curls(0), readable=False) is None
+    assert _next_primitive(tighten, True, _curls(0), readable=False) == tighten

@@ -89,6 +89,9 @@ class Primitive(ABC):
     name: ClassVar[str]
     grippers: ClassVar[tuple[str, ...]]
     crossings_expected: ClassVar[int]  # perceived crossings this primitive starts from
+    # Whether the planner needs the rope's skeleton (its order, loop, crossings), or can
+    # act on the footprint alone when the camera cannot untangle the rope.
+    needs_skeleton: ClassVar[bool] = True
 
     @abstractmethod
     def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan: ...

@@ -22,6 +22,8 @@ GOAL_TOLERANCE_M = 0.015  # the pulled side must reach its goal
 MIN_LOOP_AREA_M2 = 0.004
 PULL_M = 0.025
 FAR_SIDE = 0.65  # of the loop, walking from its crossing
+WANTED_RADIUS_M = float(np.sqrt(1.5 * MIN_LOOP_AREA_M2 / np.pi))  # room above the minimum
+MAX_PULL_M = 0.05
 
 
 class OpenLoop(Primitive):
@@ -37,7 +39,10 @@ class OpenLoop(Primitive):
         # towards round, and the extra rope slides in from the free tail.
         far = loop.point_at(FAR_SIDE)
         out = loop.outward(far)
-        goal = far[:2] + PULL_M * out
+        # A loop seen smaller than wanted is pulled farther, by what its radius lacks.
+        radius = np.sqrt(polygon_area(loop.points[:, :2]) / np.pi)
+        pull = float(np.clip(2.0 * (WANTED_RADIUS_M - radius), PULL_M, MAX_PULL_M))
+        goal = far[:2] + pull * out
         target = goal + np.asarray(variation.target_offset_m) * 0.5
         m = Motion("right", variation, rng)
         m.grasp_at(far, across(np.array([-out[1], out[0]])))

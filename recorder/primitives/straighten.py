@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from recorder.primitives.base import (
     Motion,
@@ -30,11 +31,9 @@ class Straighten(Primitive):
     def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
         a, b = rope.point_at(0.0), rope.point_at(0.985)
-        out = unit(STAGING_XY - a[:2])
         reach = REACH * rope.length_m
-        with np.errstate(divide="ignore"):
-            room = np.where(out > 0, BOUNDS_M - a[:2], -BOUNDS_M - a[:2]) / out
-        reach = max(min(reach, float(np.min(np.abs(room)))), 0.0)
+        out, room = _direction_with_room(a[:2], unit(STAGING_XY - a[:2]), reach)
+        reach = max(min(reach, room), 0.0)
         goal = a[:2] + reach * out
         target = goal + np.asarray(variation.target_offset_m)
         carry = 0.03 * variation.height_scale
@@ -56,3 +55,28 @@ class Straighten(Primitive):
         if end_to_end_m(after.links) < 0.7 * len(after.links) * 0.02:
             return Outcome(False, "not_extended")
         return Outcome(True, "ok")
+
+
+def _room(start: NDArray[np.float64], direction: NDArray[np.float64]) -> float:
+    """How far from `start` along `direction` the end may go and stay inside BOUNDS_M."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(direction > 0, BOUNDS_M - start, -BOUNDS_M - start) / direction
+    return float(np.min(np.where(np.isfinite(room), np.abs(room), np.inf)))
+
+
+def _direction_with_room(
+    start: NDArray[np.float64], preferred: NDArray[np.float64], reach: float
+) -> tuple[NDArray[np.float64], float]:
+    """The direction nearest `preferred` (within a quarter turn) with room for `reach`,
+    else the one with the most room: a standing end near the staging side of the table
+    is laid out along the table instead of into its edge."""
+    best: tuple[float, NDArray[np.float64]] = (-1.0, preferred)
+    base = float(np.arctan2(preferred[1], preferred[0]))
+    for turn in np.radians([0, 10, -10, 20, -20, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90]):
+        d = np.array([np.cos(base + turn), np.sin(base + turn)])
+        room = _room(start, d)
+        if room >= reach:
+            return d, room
+        if room > best[0]:
+            best = (room, d)
+    return best[1], best[0]

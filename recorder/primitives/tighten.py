@@ -27,6 +27,7 @@ class Tighten(Primitive):
     name = "tighten"
     grippers = ("left", "right")
     crossings_expected = 3
+    needs_skeleton = False  # it holds the footprint's tips
 
     def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         # The tails are the footprint's two tips (the points farthest apart): a skeleton
