@@ -14,7 +14,7 @@ from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationS
 from analysis.learn.dataset import Block
 from analysis.learn.scaling import BlockScaler
 from analysis.learn.span import span_coordinates
-from analysis.learn.svm import make_svm
+from analysis.learn.svm import make_gram_svm, make_svm
 
 
 class Bar:
@@ -134,3 +134,16 @@ def test_on_shuffled_labels_the_pipeline_comes_out_near_the_max_category_error()
     assert real.error < 0.2 < real.max_category
     assert abs(control.error - control.max_category) < 0.12
     assert len(control.errors) == 3
+
+
+def test_the_gram_svm_fits_what_libsvms_linear_kernel_fits() -> None:
+    X, y = clusters(60, 40, 4, seed=7, noise=2.0)
+    blocks = (Block("a", 0, 40),)
+    train, test = np.arange(45), np.arange(45, 60)
+    for C in (1e-3, 0.1, 10.0):
+        linear = make_svm(C, blocks).fit(X[train], y[train])
+        gram = make_gram_svm(C, blocks).fit(X[train], y[train])
+        np.testing.assert_array_equal(linear.predict(X[test]), gram.predict(X[test]))
+        np.testing.assert_allclose(
+            linear.decision_function(X[test]), gram.decision_function(X[test]), atol=1e-9
+        )

@@ -22,7 +22,7 @@ from sklearn.pipeline import Pipeline
 from analysis.evaluate.fits import Advance, Split, cross_folds
 from analysis.evaluate.prepared import Prepared, majority_error
 from analysis.evaluate.settings import EvaluationSettings
-from analysis.learn.svm import make_svm
+from analysis.learn.svm import make_gram_svm
 
 CONFIDENCE = 0.95
 
@@ -95,10 +95,10 @@ def grid_search(
     if y_train is not None:
         folds = min(folds, int(np.unique(y_train, return_counts=True)[1].max()))
         if folds < 2:
-            return make_svm(settings.fallback_C, data.blocks)
+            return make_gram_svm(settings.fallback_C, data.blocks)
     inner = StratifiedKFold(folds, shuffle=True, random_state=settings.seed)
     return GridSearchCV(
-        make_svm(settings.C_grid[0], data.blocks),
+        make_gram_svm(settings.C_grid[0], data.blocks),
         {"svm__C": list(settings.C_grid)},
         cv=inner,
         scoring="accuracy",

@@ -20,7 +20,7 @@ from analysis.evaluate.settings import (
     PAPER_TEST_SHARE,
     EvaluationSettings,
 )
-from analysis.learn.svm import make_svm
+from analysis.learn.svm import make_gram_svm
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ def run(
         errors = {}
         for name, data in sets.items():
             folds = cross_folds(
-                make_svm(C, data.blocks), data.X, y, splits, bar=bar, workers=settings.workers
+                make_gram_svm(C, data.blocks), data.X, y, splits, bar=bar, workers=settings.workers
             )
             errors[name] = float(np.mean([f["error"] for f in folds]))
         majority = float(np.mean([majority_error(y[tr], y[te]) for tr, te in splits]))

@@ -52,7 +52,7 @@ class VoteScoredSVM(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         self.blocks = blocks
 
     def fit(self, X: Any, y: Any) -> VoteScoredSVM:
-        self.pipeline_ = make_svm(self.C, self.blocks).fit(X, y)
+        self.pipeline_ = make_gram_svm(self.C, self.blocks).fit(X, y)
         self.classes_ = self.pipeline_.classes_
         return self
 
@@ -66,3 +66,45 @@ class VoteScoredSVM(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         scores = np.exp(scores - scores.max(axis=1, keepdims=True))
         out: NDArray[np.float64] = scores / scores.sum(axis=1, keepdims=True)
         return out
+
+
+class LinearGramSVC(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
+    """LIBSVM's C-SVC with a linear kernel handed to it as a precomputed Gram matrix
+    (one BLAS product) instead of LIBSVM computing each dot product itself: the same
+    problem and solver as `SVC(kernel="linear")`, so the same fit up to float rounding,
+    several times faster once steps have hundreds of values. For cross-validation, where
+    no weights are kept; `train` fits `make_svm` for its coefficients."""
+
+    def __init__(self, C: float = 1.0) -> None:
+        self.C = C
+
+    def fit(self, X: Any, y: Any) -> LinearGramSVC:
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        self.svc_ = SVC(C=self.C, kernel="precomputed", cache_size=CACHE_SIZE_MB)
+        self.svc_.fit(X @ X.T, y)
+        self.X_fit_ = X
+        self.classes_ = self.svc_.classes_
+        return self
+
+    def _kernel(self, X: Any) -> NDArray[np.float64]:
+        out: NDArray[np.float64] = np.asarray(X, dtype=np.float64) @ self.X_fit_.T
+        return out
+
+    def decision_function(self, X: Any) -> Any:
+        return self.svc_.decision_function(self._kernel(X))
+
+    def predict(self, X: Any) -> Any:
+        return self.svc_.predict(self._kernel(X))
+
+
+def make_gram_svm(C: float, blocks: Sequence[Block]) -> Pipeline:
+    """`make_svm` with `LinearGramSVC` as its SVM: the evaluation's fits."""
+    return Pipeline(
+        [
+            (
+                "scale",
+                BlockScaler([(b.start, b.stop) for b in blocks], [b.n_features for b in blocks]),
+            ),
+            ("svm", LinearGramSVC(C)),
+        ]
+    )
