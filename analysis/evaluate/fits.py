@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from sklearn.model_selection import cross_validate
 
 Split = tuple[NDArray[np.intp], NDArray[np.intp]]
-CHUNK = 20
+CHUNK = 4  # splits per cross_validate call: how often the bar moves
 
 
 class Advance(Protocol):
