@@ -7,8 +7,8 @@ demo` records and featurises (logs/default/index.duckdb); without it that part i
 with a note. The baseline, measured in the same run: the same SVM fits on the raw
 features (`SVC(kernel="linear")` on 39,600 TSC values per step) instead of their span
 coordinates (analysis.learn.span), which give the same decisions. The large dataset is
-`just study`'s (logs/study) when it is there, else 3,000 synthetic steps; its
-leave-one-out rows are timed on a sample of their folds and scaled to all of them.
+`just study`'s (logs/study) when it is there and `--synthetic` is not given, else 3,000
+synthetic steps; its rows are timed on a sample of their splits and scaled to all.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ DEFAULT_DB = REPO / "logs" / "default" / "index.duckdb"
 STUDY_DB = REPO / "logs" / "study" / "index.duckdb"
 TARGET_S = 60.0
 LARGE_STEPS = 3000
-LOOCV_SAMPLE = 60  # folds timed per C on the large dataset
+LOOCV_SAMPLE = 20  # leave-one-out folds timed per C on the large dataset
+NINETY_TEN_SAMPLE = 5  # of the 20 90-10 splits, timed per C on the large dataset
 BASELINE_SPLITS = 5  # raw-feature fits timed per comparison
 
 
@@ -113,7 +114,7 @@ def _synthetic(n: int, seed: int) -> tuple[dict[str, Prepared], NDArray[np.str_]
 
 def bench_large() -> None:
     started = time.perf_counter()
-    if STUDY_DB.is_file():
+    if STUDY_DB.is_file() and "--synthetic" not in sys.argv:
         data = dataset.load(STUDY_DB, ("tsc", "vfh"))
         sets, y, what = prepare(data, ("tsc", "vfh")), data.labels, "steps of logs/study"
     else:
@@ -130,9 +131,11 @@ def bench_large() -> None:
     print(_row(["load or synthesise + span coordinates", "", f"{prepare_s:.1f}", "measured"]))
     total = prepare_s
     for C in PAPER_90_10_C:
-        seconds = sum(_fits_s(sets[k], y, ninety_ten, C) for k in sets)
+        timed = ninety_ten[:NINETY_TEN_SAMPLE]
+        seconds = sum(_fits_s(sets[k], y, timed, C) for k in sets) * len(ninety_ten) / len(timed)
         total += seconds
-        print(_row([f"90-10, C = {C:g}", "40", f"{seconds:.1f}", "measured"]))
+        print(_row([f"90-10, C = {C:g}", f"{2 * len(ninety_ten)}", f"{seconds:.0f}",
+                    f"{2 * len(timed)} fits timed, scaled"]))  # fmt: skip
     for C in PAPER_LOOCV_C:
         seconds = sum(_fits_s(sets[k], y, sample, C) for k in sets) * n / LOOCV_SAMPLE
         total += seconds
