@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from analysis.evaluate.settings import PROTOCOLS
 from recorder.cli import PROG, Command, non_negative_int, positive_int
 from recorder.progress import add_progress_argument
 
@@ -163,23 +164,18 @@ def run_features(args: argparse.Namespace) -> int:
     return run(args)
 
 
-def _feature_sets(text: str) -> list[str]:
-    from_kinds = _kinds(text)  # the same names: every kind is a feature set
-    return from_kinds
-
-
 def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     add_db_argument(parser, "the index database with features")
     parser.add_argument(
         "--features",
-        type=_feature_sets,
+        type=_kinds,  # every features kind is a feature set
         default=list(KIND_NAMES),
         metavar="SETS",
         help="comma-separated feature sets: tsc, vfh, traj, tsc_max (default: all four)",
     )
     parser.add_argument(
         "--protocol",
-        choices=("paper", "nested", "all"),
+        choices=PROTOCOLS,
         default="all",
         help="paper: Table 1 only; nested: nested CV, paired test, permutation control and "
         "curves; all: both (default)",

@@ -25,8 +25,7 @@ from analysis.evaluate.fits import Advance, Split
 from analysis.evaluate.nested import grid_search
 from analysis.evaluate.prepared import Prepared, strata
 from analysis.evaluate.settings import EvaluationSettings
-from analysis.learn.scaling import BlockScaler
-from analysis.learn.svm import VoteScoredSVM
+from analysis.learn.svm import VoteScoredSVM, block_scaler
 
 TEST_SHARE = 0.2
 UNLABELLED = -1
@@ -123,9 +122,7 @@ def semi_supervised(
                 k_best=max(1, round(settings.self_training_share * len(train))),
                 max_iter=settings.self_training_rounds,
             ).fit(X_train, partial)
-            scaler = BlockScaler(
-                [(b.start, b.stop) for b in data.blocks], [b.n_features for b in data.blocks]
-            ).fit(X_train)
+            scaler = block_scaler(data.blocks).fit(X_train)
             spreading = LabelSpreading(kernel="knn", n_neighbors=settings.spreading_neighbours).fit(
                 scaler.transform(X_train), partial
             )

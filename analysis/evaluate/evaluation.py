@@ -4,18 +4,13 @@ bar, as an `Evaluation` the report and the `evaluations` table are written from.
 from __future__ import annotations
 
 import time
-import warnings
-from collections import Counter
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
-
-import numpy as np
 
 from analysis.evaluate import controls, curves, nested, paper
 from analysis.evaluate.controls import PermutationResult
 from analysis.evaluate.curves import Curve
+from analysis.evaluate.fits import quiet
 from analysis.evaluate.nested import NestedResult, PairedTest
 from analysis.evaluate.paper import PaperRow
 from analysis.evaluate.prepared import prepare
@@ -23,14 +18,6 @@ from analysis.evaluate.settings import EvaluationSettings
 from analysis.learn.dataset import Dataset
 from analysis.learn.errors import ClassesError
 from recorder.progress import CountProgress, ProgressMode
-
-QUIET = (
-    ".*least populated class.*",  # stratified folds of a class of few steps
-    ".*Number of classes in training fold.*",  # a training part without a rare class
-    ".*no unlabeled samples.*",  # self-training with every step labelled
-    ".*k_best is larger than the amount of unlabeled.*",  # its last round takes the rest
-    ".*invalid value encountered in divide.*",  # label spreading: a step with no path
-)
 
 
 @dataclass
@@ -123,19 +110,8 @@ def evaluate(
     return result
 
 
-@contextmanager
-def quiet() -> Iterator[None]:
-    """Silence what rare classes make scikit-learn say on every fold (the report gives
-    the class counts instead); scikit-learn passes these filters on to its workers."""
-    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
-        for message in QUIET:
-            warnings.filterwarnings("ignore", message=message)
-        yield
-
-
 def _most_chosen(chosen: dict[str, int], fallback: float) -> float:
     if not chosen:
         return fallback
-    ranked = Counter(chosen).most_common()
-    best = max(n for _, n in ranked)
-    return min(float(c) for c, n in ranked if n == best)  # ties: the smaller C
+    best = max(chosen.values())
+    return min(float(c) for c, n in chosen.items() if n == best)  # ties: the smaller C

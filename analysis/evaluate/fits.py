@@ -3,7 +3,9 @@ independent of the others, so the chunking and the number of workers change noth
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, Protocol
 
 import numpy as np
@@ -11,6 +13,13 @@ from numpy.typing import NDArray
 from sklearn.model_selection import cross_validate
 
 Split = tuple[NDArray[np.intp], NDArray[np.intp]]
+QUIET = (  # what scikit-learn says on every fold of a dataset with rare classes
+    ".*least populated class.*",  # stratified folds of a class of few steps
+    ".*Number of classes in training fold.*",  # a training part without a rare class
+    ".*no unlabeled samples.*",  # self-training with every step labelled
+    ".*k_best is larger than the amount of unlabeled.*",  # its last round takes the rest
+    ".*invalid value encountered in divide.*",  # label spreading: a step with no path
+)
 CHUNK = 4  # splits per cross_validate call: how often the bar moves
 
 
@@ -48,3 +57,13 @@ def cross_folds(
                 row["estimator"] = out["estimator"][i]
             yield row
         bar.advance(len(chunk))
+
+
+@contextmanager
+def quiet() -> Iterator[None]:
+    """Silence what rare classes make scikit-learn say on every fold (the report gives
+    the class counts instead); scikit-learn passes these filters on to its workers."""
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        for message in QUIET:
+            warnings.filterwarnings("ignore", message=message)
+        yield

@@ -85,17 +85,21 @@ def corrected_interval(values: NDArray[np.float64], test_share: float) -> Interv
     return Interval(mean, mean - half, mean + half, t, p)
 
 
+def inner_folds(y_train: NDArray[np.str_], settings: EvaluationSettings) -> int:
+    """Stratified folds possible: at most `settings.inner_folds`, at most the training
+    part's largest class's count."""
+    return min(settings.inner_folds, int(np.unique(y_train, return_counts=True)[1].max()))
+
+
 def grid_search(
     data: Prepared, settings: EvaluationSettings, y_train: NDArray[np.str_] | None = None
 ) -> GridSearchCV | Pipeline:
     """The SVM with C chosen by stratified k-fold grid search, with fewer folds when the
     training part's largest class has fewer steps than folds (k >= 2); without a search
     (C = `settings.fallback_C`) when no class has two steps."""
-    folds = settings.inner_folds
-    if y_train is not None:
-        folds = min(folds, int(np.unique(y_train, return_counts=True)[1].max()))
-        if folds < 2:
-            return make_gram_svm(settings.fallback_C, data.blocks)
+    folds = settings.inner_folds if y_train is None else inner_folds(y_train, settings)
+    if folds < 2:
+        return make_gram_svm(settings.fallback_C, data.blocks)
     inner = StratifiedKFold(folds, shuffle=True, random_state=settings.seed)
     return GridSearchCV(
         make_gram_svm(settings.C_grid[0], data.blocks),

@@ -20,13 +20,15 @@ from analysis.learn.scaling import BlockScaler
 CACHE_SIZE_MB = 500
 
 
+def block_scaler(blocks: Sequence[Block]) -> BlockScaler:
+    """The scaler of `blocks`, span coordinates included (their original widths)."""
+    return BlockScaler([(b.start, b.stop) for b in blocks], [b.n_features for b in blocks])
+
+
 def make_svm(C: float, blocks: Sequence[Block]) -> Pipeline:
     return Pipeline(
         [
-            (
-                "scale",
-                BlockScaler([(b.start, b.stop) for b in blocks], [b.n_features for b in blocks]),
-            ),
+            ("scale", block_scaler(blocks)),
             (
                 "svm",
                 SVC(
@@ -99,12 +101,4 @@ class LinearGramSVC(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
 
 def make_gram_svm(C: float, blocks: Sequence[Block]) -> Pipeline:
     """`make_svm` with `LinearGramSVC` as its SVM: the evaluation's fits."""
-    return Pipeline(
-        [
-            (
-                "scale",
-                BlockScaler([(b.start, b.stop) for b in blocks], [b.n_features for b in blocks]),
-            ),
-            ("svm", LinearGramSVC(C)),
-        ]
-    )
+    return Pipeline([("scale", block_scaler(blocks)), ("svm", LinearGramSVC(C))])

@@ -14,10 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
-import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -27,7 +24,8 @@ from numpy.typing import NDArray
 from sklearn.model_selection import StratifiedKFold
 from sklearn.pipeline import Pipeline
 
-from analysis.evaluate.nested import grid_search
+from analysis.evaluate.fits import quiet
+from analysis.evaluate.nested import grid_search, inner_folds
 from analysis.evaluate.prepared import Prepared, prepare
 from analysis.evaluate.settings import EvaluationSettings
 from analysis.learn import dataset
@@ -45,14 +43,6 @@ class Trained:
     training_accuracy: float  # on the training steps themselves: optimistic
     pipeline: Pipeline  # the fitted `make_svm` pipeline the model was read from
     notes: tuple[str, ...]
-
-
-@contextmanager
-def _quiet_small_classes() -> Iterator[None]:
-    """scikit-learn warns when a class has fewer steps than folds; `Trained.notes` says it."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="The least populated class", category=UserWarning)
-        yield
 
 
 def versions() -> dict[str, str]:
@@ -87,22 +77,17 @@ def training_set_hash(data: dataset.Dataset, kind: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _folds(y: NDArray[np.str_], wanted: int) -> int:
-    """Stratified folds possible: at most `wanted`, at most the largest class's count."""
-    return min(wanted, int(np.unique(y, return_counts=True)[1].max()))
-
-
 def choose_c(
     data: Prepared, y: NDArray[np.str_], settings: EvaluationSettings
 ) -> tuple[float, dict[str, Any]]:
-    folds = _folds(y, settings.inner_folds)
+    folds = inner_folds(y, settings)
     if folds < 2:
         raise KnotlogError(
             f"choosing C by cross-validation needs a class of at least 2 steps; "
             f"the dataset has {len(y)} steps; give --C VALUE"
         )
-    search = grid_search(data, replace(settings, inner_folds=folds))
-    with _quiet_small_classes():
+    search = grid_search(data, settings, y)  # `folds` folds, as computed above
+    with quiet():
         search.fit(data.X, y)
     C = float(search.best_params_["svm__C"])
     scores = [float(s) for s in search.cv_results_["mean_test_score"]]
@@ -128,7 +113,7 @@ def out_of_fold_decisions(
     known = np.zeros((len(yi), n_pairs), np.bool_)
     index = {pair: p for p, pair in enumerate(ovo.pairs(n_classes))}
     splitter = StratifiedKFold(folds, shuffle=True, random_state=seed)
-    with _quiet_small_classes():
+    with quiet():
         splits = list(splitter.split(data.X, yi))
     for train, test in splits:
         present = np.unique(yi[train])
@@ -178,7 +163,7 @@ def train(
         raise KnotlogError(f"the SVM's classes {list(svc.classes_)} are not {list(classes)}")
     coef, intercept = ovo.pairwise(svc)
     yi = ovo.class_index(classes, y.tolist())
-    folds = _folds(y, settings.inner_folds)
+    folds = inner_folds(y, settings)
     if folds >= 2:
         values, known = out_of_fold_decisions(
             prepared, yi, len(classes), C, folds=folds, seed=settings.seed
