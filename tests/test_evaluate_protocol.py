@@ -7,12 +7,14 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from sklearn.model_selection import GridSearchCV, StratifiedKFold
 
 from analysis.evaluate import controls, nested, paper
 from analysis.evaluate.prepared import Prepared, majority_error, strata
 from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
 from analysis.learn.dataset import Block
 from analysis.learn.scaling import BlockScaler
+from analysis.learn.search import GramGridSearch
 from analysis.learn.span import span_coordinates
 from analysis.learn.svm import make_gram_svm, make_svm
 
@@ -134,6 +136,45 @@ def test_on_shuffled_labels_the_pipeline_comes_out_near_the_max_category_error()
     assert real.error < 0.2 < real.max_category
     assert abs(control.error - control.max_category) < 0.12
     assert len(control.errors) == 3
+    assert control.n_steps == 90
+
+
+def test_on_a_large_dataset_the_control_runs_on_a_stratified_subset_of_its_steps() -> None:
+    X, y = clusters(150, 20, 3, seed=5, noise=0.8, majority=50)
+    data = {"traj": Prepared("traj", X, (Block("traj", 0, 20),), 20)}
+    settings = EvaluationSettings(
+        outer_repeats=1, permutations=2, C_grid=(0.01, 1.0), seed=1, permutation_max_steps=60
+    )
+    rows = controls.control_steps(y, settings)
+    assert len(rows) == 60 and np.all(np.diff(rows) > 0)
+    full, part = np.unique(y, return_counts=True), np.unique(y[rows], return_counts=True)
+    assert full[0].tolist() == part[0].tolist()
+    np.testing.assert_allclose(part[1] / 60, full[1] / 150, atol=0.02)
+    control = controls.run(data, y, settings, Bar())["traj"]
+    assert control.n_steps == 60
+    assert abs(control.error - control.max_category) < 0.15
+    np.testing.assert_array_equal(rows, controls.control_steps(y, settings))
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_the_shared_gram_grid_search_chooses_and_predicts_as_grid_search_cv(seed: int) -> None:
+    X, y = clusters(120, 30, 4, seed=seed, noise=2.5, majority=20)
+    blocks = (Block("a", 0, 20), Block("b", 20, 30))
+    grid = (1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0)
+    train, test = np.arange(90), np.arange(90, 120)
+    inner = StratifiedKFold(5, shuffle=True, random_state=seed)
+    ours = GramGridSearch(grid, blocks, inner).fit(X[train], y[train])
+    theirs = GridSearchCV(
+        make_gram_svm(grid[0], blocks), {"svm__C": list(grid)}, cv=inner, scoring="accuracy"
+    ).fit(X[train], y[train])
+    assert ours.best_params_ == theirs.best_params_
+    np.testing.assert_array_equal(
+        ours.cv_results_["mean_test_score"], theirs.cv_results_["mean_test_score"]
+    )
+    np.testing.assert_array_equal(ours.predict(X[test]), theirs.predict(X[test]))
+    np.testing.assert_array_equal(
+        ours.decision_function(X[test]), theirs.decision_function(X[test])
+    )
 
 
 def test_the_gram_svm_fits_what_libsvms_linear_kernel_fits() -> None:

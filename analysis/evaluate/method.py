@@ -42,7 +42,10 @@ def method_lines(result: Evaluation) -> list[str]:
         "repeated k-fold cv t-test, two-sided.",
         f"- **Permutation control.** {s.permutations} shuffles of the labels (their own "
         f"random stream from seed {s.seed}), each through the nested pipeline with one "
-        f"outer repeat of {s.outer_folds} folds.",
+        f"outer repeat of {s.outer_folds} folds; on datasets of more than "
+        f"{s.permutation_max_steps} steps, on a stratified random {s.permutation_max_steps} "
+        "of them (a shuffled-label fit's cost grows faster than the square of the steps, "
+        "its expected error does not change).",
         f"- **Learning curve.** {s.curve_splits} stratified 80-20 splits; the nested "
         "pipeline trained on stratified shares "
         f"{', '.join(f'{x:g}' for x in s.curve_train_shares)} of each training part.",

@@ -16,12 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
-from sklearn.model_selection import GridSearchCV, RepeatedStratifiedKFold, StratifiedKFold
+from sklearn.model_selection import RepeatedStratifiedKFold, StratifiedKFold
 from sklearn.pipeline import Pipeline
 
 from analysis.evaluate.fits import Advance, Split, cross_folds
 from analysis.evaluate.prepared import Prepared, majority_error
 from analysis.evaluate.settings import EvaluationSettings
+from analysis.learn.search import GramGridSearch
 from analysis.learn.svm import make_gram_svm
 
 CONFIDENCE = 0.95
@@ -93,7 +94,7 @@ def inner_folds(y_train: NDArray[np.str_], settings: EvaluationSettings) -> int:
 
 def grid_search(
     data: Prepared, settings: EvaluationSettings, y_train: NDArray[np.str_] | None = None
-) -> GridSearchCV | Pipeline:
+) -> GramGridSearch | Pipeline:
     """The SVM with C chosen by stratified k-fold grid search, with fewer folds when the
     training part's largest class has fewer steps than folds (k >= 2); without a search
     (C = `settings.fallback_C`) when no class has two steps."""
@@ -101,12 +102,7 @@ def grid_search(
     if folds < 2:
         return make_gram_svm(settings.fallback_C, data.blocks)
     inner = StratifiedKFold(folds, shuffle=True, random_state=settings.seed)
-    return GridSearchCV(
-        make_gram_svm(settings.C_grid[0], data.blocks),
-        {"svm__C": list(settings.C_grid)},
-        cv=inner,
-        scoring="accuracy",
-    )
+    return GramGridSearch(settings.C_grid, data.blocks, inner)
 
 
 def n_fits(settings: EvaluationSettings, n_sets: int) -> int:

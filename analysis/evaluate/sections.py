@@ -70,12 +70,13 @@ def _nested(result: Evaluation, figures: dict[str, str]) -> list[str]:
             "**Label-permutation control** (the nested pipeline on shuffled labels; it must "
             "come out near max category, else something leaks):",
             "",
-            "| feature set | error, shuffled labels | max category, same folds |",
-            "|---|---|---|",
+            "| feature set | error, shuffled labels | max category, same folds | steps |",
+            "|---|---|---|---|",
         ]
         for name, control in result.permutation.items():
             lines.append(
-                f"| {_title(name)} | {_pct(control.error)} | {_pct(control.max_category)} |"
+                f"| {_title(name)} | {_pct(control.error)} | {_pct(control.max_category)} "
+                f"| {control.n_steps} |"
             )
         lines.append("")
     lines += ["### Per class (nested cross-validation, out-of-fold predictions)", ""]

@@ -44,6 +44,7 @@ class EvaluationSettings:
     C_grid: tuple[float, ...] = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0, 100.0)
     fallback_C: float = 0.01  # the paper's best, where a training part is too small to search
     permutations: int = 2  # label shuffles for the control, one outer repeat each
+    permutation_max_steps: int = 600  # larger datasets: the control on a stratified subset
     curve_sets: tuple[str, ...] = ("tsc", "vfh")  # feature sets the curves are drawn for
     curve_splits: int = 6  # stratified 80-20 splits per learning-curve point
     semi_splits: int = 5  # the same, per semi-supervised point

@@ -1,0 +1,72 @@
+"""The choice of C by k-fold grid search, as scikit-learn's `GridSearchCV` makes it for
+`make_gram_svm`, with each fold's Gram matrix computed once for the whole grid.
+
+`GridSearchCV` refits the pipeline for every C, so the block scaling and the Gram product
+(n_train squared times the features, the main cost of a fit on wide features) are redone
+once per grid value. They do not depend on C: here each fold scales its training part and
+multiplies once, then LIBSVM solves every C on that matrix. The products are the same
+calls on the same arrays as the pipeline's, so scores, the chosen C and the refit model
+are identical to `GridSearchCV`'s (tested): mean accuracy over the folds, ties to the
+first grid value, the best C refitted on all the data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.metrics import accuracy_score
+from sklearn.pipeline import Pipeline
+from sklearn.svm import SVC
+
+from analysis.learn.dataset import Block
+from analysis.learn.svm import CACHE_SIZE_MB, block_scaler, make_gram_svm
+
+
+class GramGridSearch(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
+    """`GridSearchCV(make_gram_svm(...), {"svm__C": C_grid}, cv=cv)` with shared Grams.
+    Learned: `best_params_` (`{"svm__C": C}`), `best_index_`, `cv_results_` (`params`,
+    `mean_test_score`, `split<k>_test_score`), `best_estimator_`, `classes_`."""
+
+    def __init__(self, C_grid: Sequence[float] = (), blocks: Sequence[Block] = (), cv: Any = None):
+        self.C_grid = C_grid
+        self.blocks = blocks
+        self.cv = cv
+
+    def fit(self, X: Any, y: Any) -> GramGridSearch:
+        X = np.asarray(X, dtype=np.float64)
+        y = np.asarray(y)
+        grid = [float(C) for C in self.C_grid]
+        folds = list(self.cv.split(X, y))
+        scores = np.zeros((len(grid), len(folds)))
+        for k, (train, test) in enumerate(folds):
+            scaler = block_scaler(self.blocks).fit(X[train])
+            Z_train = np.ascontiguousarray(scaler.transform(X[train]), dtype=np.float64)
+            Z_test = np.asarray(scaler.transform(X[test]), dtype=np.float64)
+            gram = Z_train @ Z_train.T
+            cross = Z_test @ Z_train.T
+            for j, C in enumerate(grid):
+                svc = SVC(C=C, kernel="precomputed", cache_size=CACHE_SIZE_MB)
+                svc.fit(gram, y[train])
+                scores[j, k] = accuracy_score(y[test], svc.predict(cross))
+        means = np.average(scores, axis=1)  # as GridSearchCV averages the folds
+        self.best_index_ = int(np.argmax(means))  # the first of equal means
+        self.best_params_ = {"svm__C": grid[self.best_index_]}
+        self.cv_results_: dict[str, Any] = {
+            "params": [{"svm__C": C} for C in grid],
+            "mean_test_score": means,
+            **{f"split{k}_test_score": scores[:, k] for k in range(len(folds))},
+        }
+        self.best_estimator_: Pipeline = make_gram_svm(grid[self.best_index_], self.blocks)
+        self.best_estimator_.fit(X, y)
+        self.classes_: NDArray[Any] = self.best_estimator_.classes_
+        return self
+
+    def predict(self, X: Any) -> Any:
+        return self.best_estimator_.predict(X)
+
+    def decision_function(self, X: Any) -> Any:
+        return self.best_estimator_.decision_function(X)
