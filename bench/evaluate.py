@@ -1,6 +1,7 @@
 """Evaluation benchmarks: the paper's full protocol (Table 1: 20 90-10 splits for three
 values of C, leave-one-out for two) for TSC and VFH, on the default dataset and on 3,000
 synthetic steps of the same widths, and the exact fast path against plain LIBSVM.
+Every protocol row times the evaluation's own fits (`make_gram_svm` on span coordinates).
 
 `python -m bench.evaluate` (part of `just bench`). The default dataset is the one `just
 demo` records and featurises (logs/default/index.duckdb); without it that part is skipped
@@ -16,6 +17,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,7 +30,7 @@ from analysis.features.vfh import N_VFH
 from analysis.learn import dataset
 from analysis.learn.dataset import Block
 from analysis.learn.span import span_coordinates
-from analysis.learn.svm import make_svm
+from analysis.learn.svm import make_gram_svm, make_svm
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DB = REPO / "logs" / "default" / "index.duckdb"
@@ -49,9 +51,11 @@ def _row(cells: list[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def _fits_s(data: Prepared, y: NDArray[np.str_], splits: list, C: float) -> float:
+def _fits_s(
+    data: Prepared, y: NDArray[np.str_], splits: list, C: float, *, make: Any = make_gram_svm
+) -> float:
     started = time.perf_counter()
-    for _ in cross_folds(make_svm(C, data.blocks), data.X, y, splits, bar=Bar(), workers=1):
+    for _ in cross_folds(make(C, data.blocks), data.X, y, splits, bar=Bar(), workers=1):
         pass
     return time.perf_counter() - started
 
@@ -71,7 +75,7 @@ def bench_default() -> None:
     # Baseline: the same 90-10 fits on the raw TSC features.
     raw = Prepared("tsc", data.features["tsc"].values, data.features["tsc"].blocks, 0)
     splits = paper.ninety_ten_splits(data.n_steps, 0)[:BASELINE_SPLITS]
-    raw_s = _fits_s(raw, data.labels, splits, 0.01)
+    raw_s = _fits_s(raw, data.labels, splits, 0.01, make=make_svm)
     span_s = _fits_s(sets["tsc"], data.labels, splits, 0.01)
     print(f"Paper protocol, TSC and VFH, default dataset ({data.n_steps} steps, {n_fits} fits)\n")
     print(_row(["quantity", "seconds", "target"]))
@@ -84,10 +88,12 @@ def bench_default() -> None:
     print(f"One TSC fit + prediction (90-10, C = 0.01), mean of {BASELINE_SPLITS}\n")
     print(_row(["features", "ms / fit", "ratio to raw"]))
     print(_row(["---", "---:", "---:"]))
-    print(_row(["raw, 39,600 values (baseline)", f"{1e3 * raw_s / len(splits):.0f}", "1.00"]))
+    raw_ms = f"{1e3 * raw_s / len(splits):.0f}"
+    print(_row(["raw, 39,600 values, LIBSVM linear kernel (baseline)", raw_ms, "1.00"]))
     width = sets["tsc"].X.shape[1]
     per_fit_ms = 1e3 * span_s / len(splits)
-    print(_row([f"span coordinates, {width} values", f"{per_fit_ms:.0f}", f"{span_s / raw_s:.3f}"]))
+    print(_row([f"span coordinates, {width} values, Gram to LIBSVM", f"{per_fit_ms:.0f}",
+                f"{span_s / raw_s:.3f}"]))  # fmt: skip
     tsc = {r.protocol + f" C={r.C:g}": f"{100 * r.errors['tsc']:.1f}%" for r in rows}
     print(f"\n(TSC errors: {tsc})\n")
 
