@@ -37,6 +37,7 @@ class StepTally:
     labels: Counter[str] = field(default_factory=Counter)
     knotted: set[int] = field(default_factory=set)  # seeds of episodes that tied a knot
     started: float = field(default_factory=time.perf_counter)
+    resumed_steps: int = 0  # of `steps`, those found on disk (`--resume`): not in the rate
 
     def add(self, result: StepResult) -> None:
         from recorder.records import LABEL_FAILURE
@@ -53,7 +54,7 @@ class StepTally:
 
     @property
     def steps_per_s(self) -> float:
-        return self.steps / self.elapsed_s
+        return (self.steps - self.resumed_steps) / self.elapsed_s
 
     def failure_rate(self) -> str:
         return _percent(self.failures, self.steps)
@@ -76,6 +77,9 @@ class StepTally:
             f"knots tied    {len(self.knotted)}",
             f"steps/s       {self.steps_per_s:.2f}",
         ]
+        if self.resumed_steps:
+            recorded = self.steps - self.resumed_steps
+            lines[-1] += f" ({recorded} steps recorded now, {self.resumed_steps} resumed)"
         return lines
 
 

@@ -123,6 +123,8 @@ def test_resume_drops_episodes_past_a_smaller_set_without_simulating(
     assert done.returncode == 0, done.stderr
     assert episode_names(out) == ["episode-0.mcap", "episode-1.mcap"]
     assert "episodes      2" in done.stdout
+    kept = sum(step_counts(recorded_one_worker)[:2])
+    assert f"steps/s       0.00 (0 steps recorded now, {kept} resumed)" in done.stdout
 
 
 def test_resume_refuses_files_recorded_with_other_settings(

@@ -59,10 +59,12 @@ def record(args: argparse.Namespace) -> int:
         steps=steps, episodes=args.episodes, finished={i: len(r) for i, r in results.items()}
     )
     tally = StepTally()
+    resumed = set(results)
     for index in sorted(results):
         for result in results[index]:
             tally.add(result)
         tally.episodes += 1
+    tally.resumed_steps = tally.steps
     running: dict[int, list[StepResult]] = defaultdict(list)
     progress = StepProgress(
         tally,
@@ -95,6 +97,7 @@ def record(args: argparse.Namespace) -> int:
         for result in results[index]:
             kept.add(result)
         kept.episodes += 1
+        kept.resumed_steps += len(results[index]) if index in resumed else 0
     files = dataset.episode_files(out)
     size = sum(path.stat().st_size for path in files.values())
     print("\n".join(kept.summary_lines()))
