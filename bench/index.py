@@ -9,12 +9,13 @@ protobuf (`mcap_protobuf`'s decoder), and `knotlog index` of the same files into
 database (no `--clouds`, one process). Reports episodes/s, MB/s, and index time / decode time (wall
 and CPU; target <= 0.2), the re-run over unchanged files, and the indexer's peak memory
 at 100 files and at N, each in a fresh process (max RSS, and tracemalloc's peak of
-Python allocations).
+Python allocations). Both sides' modules are imported before the timed runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import resource
 import shutil
@@ -91,6 +92,14 @@ def run_index(folder: Path, db: Path, workers: int) -> int:
     return report.indexed
 
 
+def _import_both() -> None:
+    """Both sides' modules imported before anything is timed (importing the indexer's,
+    duckdb and pyarrow among them, takes ~0.3 s, the mcap reader's ~0.05 s): the runs
+    measure reading files, not starting up."""
+    for name in ("mcap.reader", "mcap_protobuf.decoder", "analysis.index.indexer"):
+        importlib.import_module(name)
+
+
 def child_memory(folder: Path) -> None:
     """In a fresh process: index `folder`, print peak RSS and tracemalloc peak (MB)."""
     from analysis.index.indexer import index
@@ -134,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         files = make_copies(sources, work / "many", args.files)
         make_copies(sources, work / "hundred", 100)
         size = sum(p.stat().st_size for p in files)
+        _import_both()
         decode, indexed = [], []
         for r in range(args.repeats):
             start = _clock()

@@ -7,12 +7,15 @@ in the main process or in a worker: read it, hash it, decide whether it changed,
 from __future__ import annotations
 
 import hashlib
+import os
+import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 from analysis.index.errors import DamagedFileError
-from analysis.index.scan import EpisodeRows, FileIdentity, scan
+from analysis.index.rows import EpisodeParts
+from analysis.index.scan import FileIdentity, scan_parts
 from analysis.index.store import Known
 from recorder.exceptions import KnotlogError
 from recorder.log import topics
@@ -49,7 +52,7 @@ class Outcome:
     size_bytes: int
     mtime_ns: int
     content_hash: str | None
-    rows: EpisodeRows | None = None  # indexed
+    rows: EpisodeParts | None = None  # indexed
     error: DamagedFileError | None = None  # could not be indexed
     # neither: unchanged (skipped)
 
@@ -65,10 +68,34 @@ def unchanged(old: Known | None, size: int, digest: str, clouds: bool) -> bool:
     return old.episode_id is None or old.clouds or not clouds
 
 
+_buffers = threading.local()  # a thread's file buffer, reused from file to file
+
+
+def read(path: Path) -> tuple[memoryview, int]:
+    """The content of the file and its modification time (ns), in one open and one read
+    for most files, into this thread's buffer (reading into memory already mapped saves
+    faulting in fresh pages every file): the content stays valid until the thread's next
+    `read`."""
+    with open(path, "rb", buffering=0) as f:
+        stat = os.fstat(f.fileno())
+        buffer: bytearray | None = getattr(_buffers, "data", None)
+        if buffer is None or len(buffer) <= stat.st_size:
+            buffer = _buffers.data = bytearray(stat.st_size + (1 << 16))
+        size = 0
+        while True:  # to the end, should the file have grown since
+            got = f.readinto(memoryview(buffer)[size:])
+            if not got:
+                break
+            size += got
+            if size == len(buffer):
+                buffer = _buffers.data = buffer + bytearray(len(buffer))
+    return memoryview(buffer)[:size], stat.st_mtime_ns
+
+
 def process(task: Task) -> Outcome:
+    """Index one file: its rows (which hold nothing of the file's buffer), or why not."""
     try:
-        mtime_ns = task.path.stat().st_mtime_ns
-        data = task.path.read_bytes()
+        data, mtime_ns = read(task.path)
     except OSError as e:
         why = DamagedFileError("unreadable", f"cannot read: {e.strerror or e}")
         return Outcome(task, 0, 0, None, error=why)
@@ -77,7 +104,7 @@ def process(task: Task) -> Outcome:
         return Outcome(task, len(data), mtime_ns, digest)
     identity = FileIdentity(task.key, len(data), mtime_ns, digest)
     try:
-        rows = scan(data, identity, task.episode_id, clouds=task.clouds)
+        rows = scan_parts(data, identity, task.episode_id, clouds=task.clouds)
     except DamagedFileError as e:
         return Outcome(task, len(data), mtime_ns, digest, error=e)
     return Outcome(task, len(data), mtime_ns, digest, rows=rows)

@@ -71,9 +71,13 @@ def index(
             # A batch is written by a thread (DuckDB works without the GIL) while the next
             # is read; at most two batches are held.
             written: Future[None] | None = None
-            for outcome in outcomes:
+            for done, outcome in enumerate(outcomes, 1):
                 _apply(outcome, batch, report, warn)
-                if len(batch) >= BATCH_FILES or batch.n_rows >= BATCH_ROWS:
+                # Towards the end batches shrink (to no more than twice the files left to
+                # read), so that each is written while the files after it are read, and
+                # little is left to write after the last one.
+                tail = len(batch) >= 2 * (len(tasks) - done) and len(batch) > 0
+                if len(batch) >= BATCH_FILES or batch.n_rows >= BATCH_ROWS or tail:
                     if written is not None:
                         written.result()
                     written = writer.submit(store.write, con, batch)
@@ -143,7 +147,7 @@ def _apply(
     if old is not None:
         batch.replaced_paths.append(task.key)
     if outcome.rows is not None:
-        batch.add(outcome.rows.rows)
+        batch.add(outcome.rows)
         report.indexed += 1
         report.recovered += outcome.rows.status == "recovered"
     elif outcome.error is not None:

@@ -1,12 +1,15 @@
 """Just enough MCAP to index a file fast, and to say what is wrong with a damaged one.
 
-`McapFile.parse(data)` reads a file held in memory. A complete file is read through its
-footer and summary, after checking the summary and data-section CRCs; a file cut short
+`McapFile.parse(data)` reads a file held in memory (bytes, or a view of a reused buffer).
+A complete file is read through its footer and summary, after checking the summary and
+data-section CRCs; a file cut short
 is read record by record up to its last complete record (what `NonSeekingReader`
 yields before it raises at the torn tail). Chunks are decompressed and CRC-checked on
 demand, and the messages of a channel in a chunk come out as arrays of log times and
 payload offsets, from the chunk's message index when there is one: no message is
-parsed unless the caller asks for it.
+parsed unless the caller asks for it. `messages` does it for a whole file at once: every
+chunk decompressed into one buffer, every wanted channel's message indexes checked in one
+go. The summary's records are read with `struct` (`_Fields`), not record objects.
 """
 
 from __future__ import annotations
@@ -19,12 +22,16 @@ from dataclasses import dataclass, field
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
+from mcap.records import Metadata, MetadataIndex, Statistics
+from numpy.typing import NDArray
 
+from analysis.index.decode import unaligned
 from analysis.index.errors import DamagedFileError
 from analysis.index.spans import (
+    MESSAGE_HEADER,
     NO_SPANS,
     OP_CHANNEL,
+    OP_MESSAGE,
     OP_SCHEMA,
     Spans,
     indexed,
@@ -56,19 +63,31 @@ class ChunkRef:
     walked: dict[int, Spans] | None = None  # every channel's messages, when walked
 
 
+@dataclass(frozen=True)
+class Messages:
+    """A file's chunks, decompressed end to end, and some channels' messages in them."""
+
+    data: bytes
+    spans: dict[int, Spans]  # channel id -> its messages' log times and payload offsets
+    counts: dict[int, int]  # channel id -> messages (every channel's)
+
+
+Data = bytes | memoryview  # a file's content
+
+
 @dataclass
 class McapFile:
-    data: bytes
+    data: Data
     complete: bool  # False: cut short, read up to its last complete record
     channels: dict[int, ChannelInfo] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     chunks: list[ChunkRef] = field(default_factory=list)
     statistics: Statistics | None = None
-    _schemas: dict[int, Schema] = field(default_factory=dict)
+    _schemas: dict[int, tuple[str, str]] = field(default_factory=dict)  # id: name, encoding
     _decompressor: zstandard.ZstdDecompressor = field(default_factory=zstandard.ZstdDecompressor)
 
     @staticmethod
-    def parse(data: bytes) -> McapFile:
+    def parse(data: Data) -> McapFile:
         if not data:
             raise DamagedFileError("empty", "empty file")
         if data[: len(MAGIC)] != MAGIC:
@@ -86,31 +105,53 @@ class McapFile:
     # -- building, while parsing ------------------------------------------------------
 
     def _record(self, op: int, start: int, end: int, data: bytes | None = None) -> None:
-        stream = ReadDataStream(io.BytesIO((self.data if data is None else data)[start:end]))
-        if op == OP_SCHEMA:
-            schema = Schema.read(stream)
-            self._schemas[schema.id] = schema
-        elif op == OP_CHANNEL:
-            channel = Channel.read(stream)
-            schema = self._schemas.get(channel.schema_id)
-            self.channels[channel.id] = ChannelInfo(
-                channel.id,
-                channel.topic,
-                channel.message_encoding,
-                schema.name if schema is not None else "",
-                schema.encoding if schema is not None else "",
+        buffer = self.data if data is None else data
+        if op == OP_SCHEMA:  # id, name, encoding (its data is not needed)
+            fields = _Fields(buffer, start, end)
+            schema_id = fields.u16()
+            self._schemas[schema_id] = (fields.string(), fields.string())
+        elif op == OP_CHANNEL:  # id, schema id, topic, message encoding (then metadata)
+            fields = _Fields(buffer, start, end)
+            channel_id, schema_id = fields.fixed(_TWO_U16)
+            topic, encoding = fields.string(), fields.string()
+            fields.skip(fields.u32())
+            name, schema_encoding = self._schemas.get(schema_id, ("", ""))
+            self.channels[channel_id] = ChannelInfo(
+                channel_id, topic, encoding, name, schema_encoding
             )
-        elif op == OP_METADATA:
-            metadata = Metadata.read(stream)
-            self.metadata.setdefault(metadata.name, dict(metadata.metadata))
         elif op == OP_STATISTICS:
-            self.statistics = Statistics.read(stream)
-        elif op == OP_CHUNK_INDEX:
-            index = ChunkIndex.read(stream)
-            offsets = dict(index.message_index_offsets) or None  # None: no index, walk the chunk
-            self.chunks.append(ChunkRef(index.chunk_start_offset + 9, offsets))
+            fields = _Fields(buffer, start, end)
+            (
+                message_count,
+                schema_count,
+                channel_count,
+                attachment_count,
+                metadata_count,
+                chunk_count,
+                message_start,
+                message_end,
+            ) = fields.fixed(_STATISTICS)
+            self.statistics = Statistics(
+                attachment_count=attachment_count,
+                channel_count=channel_count,
+                channel_message_counts=fields.u16_u64_map(),
+                chunk_count=chunk_count,
+                message_count=message_count,
+                message_end_time=message_end,
+                message_start_time=message_start,
+                metadata_count=metadata_count,
+                schema_count=schema_count,
+            )
+        elif op == OP_CHUNK_INDEX:  # start/end time, chunk offset and length, index offsets
+            fields = _Fields(buffer, start, end)
+            _, _, chunk_start, _ = fields.fixed(_CHUNK_INDEX)
+            offsets = fields.u16_u64_map() or None  # None: no index, walk the chunk
+            self.chunks.append(ChunkRef(chunk_start + 9, offsets))
+        elif op == OP_METADATA:
+            metadata = Metadata.read(ReadDataStream(io.BytesIO(buffer[start:end])))
+            self.metadata.setdefault(metadata.name, dict(metadata.metadata))
         elif op == OP_METADATA_INDEX:
-            entry = MetadataIndex.read(stream)
+            entry = MetadataIndex.read(ReadDataStream(io.BytesIO(buffer[start:end])))
             op_found, length = struct.unpack_from("<BQ", self.data, entry.offset)
             if op_found != OP_METADATA:
                 raise DamagedFileError("corrupt", f"metadata index points at record {op_found:#x}")
@@ -126,10 +167,10 @@ class McapFile:
             return ref.records
         _, _, size, crc, name_len = struct.unpack_from("<QQQII", self.data, ref.offset)
         at = ref.offset + 32
-        compression = self.data[at : at + name_len].decode()
+        compression = str(self.data[at : at + name_len], "utf-8")
         (length,) = struct.unpack_from("<Q", self.data, at + name_len)
         at += name_len + 8
-        raw = self.data[at : at + length]
+        raw = memoryview(self.data)[at : at + length]  # a view: no copy
         try:
             if compression == "zstd":
                 records = self._decompressor.decompress(raw, max_output_size=size)
@@ -138,7 +179,7 @@ class McapFile:
 
                 records = lz4.frame.decompress(raw)
             elif compression == "":
-                records = raw
+                records = bytes(raw)
             else:
                 raise DamagedFileError("corrupt", f"unknown chunk compression {compression!r}")
         except zstandard.ZstdError as e:
@@ -170,8 +211,79 @@ class McapFile:
             found[channel_id] = indexed(records, pairs.reshape(-1, 2).astype(np.int64))
         return found
 
+    def messages(self, channel_ids: set[int]) -> Messages:
+        """Every chunk read (decompressed, CRC-checked) into one buffer, and where the
+        messages of these channels lie in it, in file order (chunk by chunk, each chunk's
+        in its message index's order); with every channel's message count."""
+        buffers = [self.read_chunk(ref) for ref in self.chunks]
+        bases = np.cumsum([0] + [len(b) for b in buffers[:-1]]).tolist() if buffers else []
+        joined = b"".join(buffers)
+        chunks = [
+            (ref, base, base + len(records))
+            for ref, records, base in zip(self.chunks, buffers, bases, strict=True)
+        ]
+        wanted = sorted(channel_ids)
+        counts: dict[int, int] = {}
+        spans: dict[int, list[Spans]] = {c: [] for c in wanted}
+        if all(ref.walked is None and ref.message_indexes is not None for ref in self.chunks):
+            groups = [list(range(len(chunks)))]  # the common case: all message indexes at once
+        else:
+            groups = [[i] for i in range(len(chunks))]  # chunk by chunk, in order
+        for group in groups:
+            ref, base, _ = chunks[group[0]]
+            if ref.walked is not None or ref.message_indexes is None:
+                walked = ref.walked if ref.walked is not None else walk(buffers[group[0]])
+                for channel_id, found in walked.items():
+                    counts[channel_id] = counts.get(channel_id, 0) + len(found.times)
+                    if channel_id in spans:
+                        spans[channel_id].append(found.shifted(base))
+                continue
+            for channel_id, found in self._indexed(
+                joined, [chunks[i] for i in group], wanted
+            ).items():
+                counts[channel_id] = counts.get(channel_id, 0) + len(found.times)
+                spans[channel_id].append(found)
+        return Messages(joined, {c: _concatenate(parts) for c, parts in spans.items()}, counts)
 
-def _parse_complete(data: bytes) -> McapFile:
+    def _indexed(
+        self, joined: bytes, chunks: list[tuple[ChunkRef, int, int]], wanted: list[int]
+    ) -> dict[int, Spans]:
+        """The messages of the `wanted` channels in these chunks (each with its [start, end)
+        in `joined`), from their message indexes: channel by channel, chunk by chunk."""
+        blocks: list[NDArray[np.int64]] = []  # rows: log time, offset, chunk start, chunk end
+        sizes: list[int] = []  # messages per wanted channel
+        for channel_id in wanted:
+            size_before = sum(len(b) for b in blocks)
+            for ref, start, end in chunks:
+                assert ref.message_indexes is not None
+                offset = ref.message_indexes.get(channel_id)
+                if offset is None:
+                    continue
+                op, _, found_id, size = struct.unpack_from("<BQHI", self.data, offset)
+                if op != OP_MESSAGE_INDEX or found_id != channel_id:
+                    raise DamagedFileError("corrupt", f"bad message index at byte {offset}")
+                try:
+                    entries = np.frombuffer(self.data, "<u8", size // 8, offset + 15)
+                except ValueError as e:
+                    raise DamagedFileError("corrupt", f"bad message index at byte {offset}") from e
+                block = np.empty((size // 16, 4), np.int64)
+                block[:, :2] = entries[: 2 * (size // 16)].reshape(-1, 2)
+                block[:, 1] += start
+                block[:, 2], block[:, 3] = start, end
+                blocks.append(block)
+            sizes.append(sum(len(b) for b in blocks) - size_before)
+        if not blocks:
+            return {}
+        found = _check_messages(joined, np.concatenate(blocks))
+        bounds = np.cumsum([0, *sizes]).tolist()
+        return {
+            channel_id: Spans(found.times[a:b], found.starts[a:b], found.ends[a:b])
+            for channel_id, a, b in zip(wanted, bounds[:-1], bounds[1:], strict=True)
+            if b > a
+        }
+
+
+def _parse_complete(data: Data) -> McapFile:
     footer_at = len(data) - len(MAGIC) - _FOOTER_SIZE
     op, length, summary_start, summary_offsets, summary_crc = struct.unpack_from(
         "<BQQQI", data, footer_at
@@ -182,9 +294,10 @@ def _parse_complete(data: bytes) -> McapFile:
     op, _, data_crc = struct.unpack_from("<BQI", data, data_end_at)
     if op != OP_DATA_END:
         raise DamagedFileError("corrupt", "no data end record before the summary")
-    if data_crc and zlib.crc32(data[:data_end_at]) != data_crc:
+    view = memoryview(data)  # slices of a view copy nothing
+    if data_crc and zlib.crc32(view[:data_end_at]) != data_crc:
         raise DamagedFileError("crc", "CRC mismatch in the data section")
-    if summary_crc and zlib.crc32(data[summary_start : footer_at + 25]) != summary_crc:
+    if summary_crc and zlib.crc32(view[summary_start : footer_at + 25]) != summary_crc:
         raise DamagedFileError("crc", "CRC mismatch in the summary section")
     if not summary_start:
         return _parse_stream(data, complete=True)
@@ -195,7 +308,7 @@ def _parse_complete(data: bytes) -> McapFile:
     return file
 
 
-def _parse_stream(data: bytes, *, complete: bool) -> McapFile:
+def _parse_stream(data: Data, *, complete: bool) -> McapFile:
     """Record by record, without the summary: chunks are read as they come, since the
     channels (and schemas) may be defined only inside them."""
     file = McapFile(data, complete=complete)
@@ -210,7 +323,7 @@ def _parse_stream(data: bytes, *, complete: bool) -> McapFile:
     return file
 
 
-def _records(data: bytes, start: int, end: int) -> list[tuple[int, int, int]]:
+def _records(data: Data, start: int, end: int) -> list[tuple[int, int, int]]:
     """(opcode, content start, content end) of the complete records in [start, end)."""
     out, at = [], start
     while at + 9 <= end:
@@ -220,3 +333,81 @@ def _records(data: bytes, start: int, end: int) -> list[tuple[int, int, int]]:
         out.append((op, at + 9, at + 9 + length))
         at += 9 + length
     return out
+
+
+_STATISTICS = struct.Struct("<QHIIIIQQ")  # message count ... message end time
+_CHUNK_INDEX = struct.Struct("<QQQQ")  # message start, end time, chunk offset, length
+_TWO_U16 = struct.Struct("<HH")
+
+
+class _Fields:
+    """Reads the fields of one record's content, [start, end) of `data`, in order: an
+    MCAP record's integers are little-endian, its strings and maps length-prefixed."""
+
+    __slots__ = ("at", "data", "end")
+
+    def __init__(self, data: Data, start: int, end: int) -> None:
+        self.data, self.at, self.end = data, start, end
+
+    def skip(self, n: int) -> None:
+        if self.at + n > self.end:
+            raise DamagedFileError("corrupt", "a record's field runs past the record's end")
+        self.at += n
+
+    def _unpack(self, form: str, n: int) -> int:
+        at = self.at
+        self.skip(n)
+        value: int = struct.unpack_from(form, self.data, at)[0]
+        return value
+
+    def fixed(self, layout: struct.Struct) -> tuple[int, ...]:
+        at = self.at
+        self.skip(layout.size)
+        values: tuple[int, ...] = layout.unpack_from(self.data, at)
+        return values
+
+    def u16(self) -> int:
+        return self._unpack("<H", 2)
+
+    def u32(self) -> int:
+        return self._unpack("<I", 4)
+
+    def u64(self) -> int:
+        return self._unpack("<Q", 8)
+
+    def string(self) -> str:
+        n, at = self.u32(), self.at
+        self.skip(n)
+        return str(self.data[at : at + n], "utf-8")
+
+    def u16_u64_map(self) -> dict[int, int]:
+        n, at = self.u32(), self.at
+        self.skip(n)
+        if n % 10:
+            raise DamagedFileError("corrupt", "a record's map has a partial entry")
+        return dict(struct.iter_unpack("<HQ", self.data[at : at + n]))
+
+
+def _check_messages(data: bytes, rows: NDArray[np.int64]) -> Spans:
+    """The messages that message-index entries point at (rows: log time, offset, and
+    [start, end) of the chunk the offset is in), checked."""
+    offsets, chunk_ends = rows[:, 1], rows[:, 3]
+    array = np.frombuffer(data, np.uint8)
+    if (offsets + MESSAGE_HEADER > chunk_ends).any() or (offsets < rows[:, 2]).any():
+        raise DamagedFileError("corrupt", "message index points outside its chunk")
+    if not (array[offsets] == OP_MESSAGE).all():
+        raise DamagedFileError("corrupt", "message index does not point at messages")
+    lengths = unaligned(array, "<u8")[offsets + 1].astype(np.int64)
+    ends = offsets + 9 + lengths
+    if (ends > chunk_ends).any() or (lengths < MESSAGE_HEADER - 9).any():
+        raise DamagedFileError("corrupt", "a message runs past the end of its chunk")
+    return Spans(rows[:, 0], offsets + MESSAGE_HEADER, ends)
+
+
+def _concatenate(parts: list[Spans]) -> Spans:
+    if len(parts) == 1:
+        return parts[0]
+    if not parts:
+        return NO_SPANS
+    columns = zip(*((p.times, p.starts, p.ends) for p in parts), strict=True)
+    return Spans(*(np.concatenate(c) for c in columns))

@@ -1,10 +1,13 @@
-"""The step, trajectory and cloud rows of one episode, as Arrow tables, from its decoded
-messages. Columns are built with numpy and Arrow compute, never row by row."""
+"""The rows of episodes, from their decoded messages: each file's as `EpisodeParts` (plain
+tuples for its few episode, step and channel rows; numpy columns for its many trajectory
+samples), and the Arrow tables of many files' parts at once (`tables_of`), so that a
+batch of files costs one Arrow conversion per column rather than one per file."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -12,6 +15,7 @@ import pyarrow.compute as pc
 from numpy.typing import NDArray
 
 from analysis.index import decode, tables
+from analysis.index.spans import Spans
 from recorder.log import topics
 from schemas.generated.knotlog.step_result_pb2 import StepResult
 
@@ -20,14 +24,94 @@ _FRAMES = list(topics.GRIPPER_FRAMES.values())  # frame i: GRIPPERS[i]
 
 
 @dataclass(frozen=True)
-class Column:
-    """The messages of one topic: log times, and the payloads one by one (small topics)
-    or end to end (`McapFile.Spans.joined`, large ones) with their `sizes`."""
+class Trajectory:
+    """One episode's gripper pose samples, as numpy columns (rows in table order)."""
 
-    times: NDArray[np.int64]
-    payloads: list[bytes]
-    joined: bytes = b""
-    sizes: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))  # joined's
+    step: NDArray[np.int32]
+    gripper: NDArray[np.int8]  # index into GRIPPERS
+    time_ns: NDArray[np.int64]
+    pose: NDArray[np.float64]  # (7, n): x, y, z, qx, qy, qz, qw
+    closed: NDArray[np.bool_]
+    aperture_m: NDArray[np.float64]
+    known: NDArray[np.bool_]  # False: no gripper state before the sample (closed, aperture null)
+
+
+@dataclass(frozen=True)
+class EpisodeParts:
+    """One episode file's rows, not yet Arrow."""
+
+    status: str  # "ok" or "recovered"
+    episode_id: int
+    episode: dict[str, object]  # the episodes row
+    steps: Sequence[tuple[object, ...]]
+    trajectory: Trajectory
+    channels: Sequence[tuple[object, ...]]
+    clouds: pa.Table | None  # with --clouds
+
+    @property
+    def n_rows(self) -> int:
+        clouds = self.clouds.num_rows if self.clouds is not None else 0
+        return 1 + len(self.steps) + len(self.trajectory.time_ns) + len(self.channels) + clouds
+
+
+def tables_of(parts: Sequence[EpisodeParts]) -> dict[str, pa.Table]:
+    """The Arrow tables of these files' rows, one chunk per column."""
+    clouds = [p.clouds for p in parts if p.clouds is not None and p.clouds.num_rows]
+    return {
+        tables.EPISODES.name: pa.Table.from_pylist(
+            [p.episode for p in parts], schema=tables.EPISODES.schema
+        ),
+        tables.STEPS.name: from_tuples(tables.STEPS, [r for p in parts for r in p.steps]),
+        tables.TRAJECTORIES.name: _trajectory_table(parts),
+        tables.CHANNELS.name: from_tuples(tables.CHANNELS, [r for p in parts for r in p.channels]),
+        tables.CLOUDS.name: (
+            pa.concat_tables(clouds).combine_chunks() if clouds else tables.CLOUDS.empty()
+        ),
+    }
+
+
+def _trajectory_table(parts: Sequence[EpisodeParts]) -> pa.Table:
+    def column(name: str, dtype: type[np.generic]) -> NDArray[Any]:
+        arrays = [getattr(p.trajectory, name) for p in parts]
+        return np.concatenate(arrays).astype(dtype, copy=False) if arrays else np.zeros(0, dtype)
+
+    lengths = [len(p.trajectory.time_ns) for p in parts]
+    pose = np.concatenate([p.trajectory.pose for p in parts], axis=1) if parts else np.zeros((7, 0))
+    unknown = ~column("known", np.bool_)
+    columns = [
+        pa.array(np.repeat(np.array([p.episode_id for p in parts], np.int64), lengths)),
+        pa.array(column("step", np.int32)),
+        pc.take(pa.array(GRIPPERS), pa.array(column("gripper", np.int8))),
+        pa.array(column("time_ns", np.int64)),
+        *(pa.array(row) for row in pose),  # rows of a C-ordered (7, n): no copy
+        pa.array(column("closed", np.bool_), mask=unknown),
+        pa.array(column("aperture_m", np.float64), mask=unknown),
+    ]
+    return pa.Table.from_arrays(columns, schema=tables.TRAJECTORIES.schema)
+
+
+@dataclass(frozen=True)
+class Column:
+    """The messages of one topic: their log times and where their payloads lie in `data`
+    (a file's chunks, decompressed end to end)."""
+
+    data: bytes
+    spans: Spans
+
+    @property
+    def times(self) -> NDArray[np.int64]:
+        return self.spans.times
+
+    def payloads(self) -> list[bytes]:
+        return self.spans.payloads(self.data)
+
+    def views(self) -> list[memoryview]:
+        view = memoryview(self.data)  # slices of a view copy nothing
+        starts, ends = self.spans.starts.tolist(), self.spans.ends.tolist()
+        return [view[a:b] for a, b in zip(starts, ends, strict=True)]
+
+    def array(self) -> NDArray[np.uint8]:
+        return np.frombuffer(self.data, np.uint8)
 
 
 def from_tuples(table: tables.Table, rows: Sequence[tuple[object, ...]]) -> pa.Table:
@@ -55,37 +139,35 @@ def steps(
     episode_id: int,
     scene_times: NDArray[np.int64],
     scene_sizes: Sequence[int],
-) -> pa.Table:
+) -> list[tuple[object, ...]]:
     points: list[int | None] = [None] * len(results)
     for k, size in zip(_step_of(results, scene_times).tolist(), scene_sizes, strict=True):
         if k >= 0:
             points[k] = size
-    return from_tuples(
-        tables.STEPS,
-        [
-            (
-                episode_id,
-                r.index,
-                r.attempted,
-                r.label,
-                r.reason,
-                r.crossings_before,
-                r.crossings_after,
-                r.overhand,
-                r.start_time_ns,
-                r.end_time_ns,
-                n,
-            )
-            for r, n in zip(results, points, strict=True)
-        ],
-    )
+    return [
+        (
+            episode_id,
+            r.index,
+            r.attempted,
+            r.label,
+            r.reason,
+            r.crossings_before,
+            r.crossings_after,
+            r.overhand,
+            r.start_time_ns,
+            r.end_time_ns,
+            n,
+        )
+        for r, n in zip(results, points, strict=True)
+    ]
 
 
 def clouds(results: Sequence[StepResult], episode_id: int, scene: Column) -> pa.Table:
     """The scene cloud of each step, its points as FLOAT[3][]."""
     which = _step_of(results, scene.times)
     keep = [i for i, k in enumerate(which.tolist()) if k >= 0]
-    arrays = [decode.cloud_points(scene.payloads[i]) for i in keep]
+    payloads = scene.payloads()
+    arrays = [decode.cloud_points(payloads[i]) for i in keep]
     sizes = np.array([len(a) for a in arrays], np.int32)
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int32)
     flat = np.concatenate(arrays).ravel() if arrays else np.zeros(0, np.float32)
@@ -102,39 +184,51 @@ def clouds(results: Sequence[StepResult], episode_id: int, scene: Column) -> pa.
 
 def trajectories(
     results: Sequence[StepResult],
-    episode_id: int,
     transforms: Column,
     states: Mapping[str, Column],
-) -> pa.Table:
+) -> Trajectory:
     """One row per gripper pose sample inside a step, with the jaws' state at that time."""
-    times, codes, xyz, quat = decode.transforms(transforms.joined, transforms.sizes, _FRAMES)
+    times, codes, xyz, quat = decode.transforms_at(
+        transforms.array(), transforms.spans.starts, transforms.spans.ends, _FRAMES
+    )
     closed = np.zeros(len(times), np.bool_)
     aperture = np.full(len(times), np.nan)
     known = np.zeros(len(times), np.bool_)
-    for code, gripper in enumerate(GRIPPERS):
-        column = states[gripper]
-        state_closed, state_aperture = decode.gripper_states(column.joined, column.sizes)
+    columns = [states[gripper] for gripper in GRIPPERS]
+    if all(c.data is transforms.data for c in columns):  # both grippers' at once
+        all_closed, all_aperture = decode.gripper_states_at(
+            transforms.array(),
+            np.concatenate([c.spans.starts for c in columns]),
+            np.concatenate([c.spans.ends for c in columns]),
+        )
+    else:
+        decoded = [
+            decode.gripper_states_at(c.array(), c.spans.starts, c.spans.ends) for c in columns
+        ]
+        all_closed, all_aperture = (np.concatenate(d) for d in zip(*decoded, strict=True))
+    first = 0
+    for code, column in enumerate(columns):
+        last = first + len(column.times)
+        state_closed, state_aperture = all_closed[first:last], all_aperture[first:last]
+        first = last
         order = np.argsort(column.times, kind="stable")
         state_times = column.times[order]
-        mine = np.flatnonzero(codes == code)
+        mine = (codes == code).nonzero()[0]
         at = np.searchsorted(state_times, times[mine], side="right") - 1  # latest state
         ok = at >= 0
         closed[mine[ok]] = state_closed[order][at[ok]]
         aperture[mine[ok]] = state_aperture[order][at[ok]]
         known[mine[ok]] = True
     which = _step_of(results, times) if results else np.full(len(times), -1)
-    keep = np.flatnonzero((which >= 0) & (codes >= 0))
+    keep = ((which >= 0) & (codes >= 0)).nonzero()[0]
     keep = keep[np.lexsort((codes[keep], times[keep]))]
     step_numbers = np.array([r.index for r in results], np.int32)
-    names = pc.take(pa.array(GRIPPERS), pa.array(codes[keep]))
-    columns = [
-        pa.array(np.full(len(keep), episode_id, np.int64)),
-        pa.array(step_numbers[which[keep]] if len(keep) else np.zeros(0, np.int32)),
-        names,
-        pa.array(times[keep]),
-        *(pa.array(xyz[keep, i]) for i in range(3)),
-        *(pa.array(quat[keep, i]) for i in range(4)),
-        pa.array(closed[keep], mask=~known[keep]),
-        pa.array(aperture[keep], mask=~known[keep]),
-    ]
-    return pa.Table.from_arrays(columns, schema=tables.TRAJECTORIES.schema)
+    return Trajectory(
+        step_numbers[which[keep]] if len(keep) else np.zeros(0, np.int32),
+        codes[keep].astype(np.int8),
+        times[keep],
+        np.concatenate([xyz[keep].T, quat[keep].T]),
+        closed[keep],
+        aperture[keep],
+        known[keep],
+    )

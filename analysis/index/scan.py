@@ -8,17 +8,17 @@ cut short gives the rows of its complete chunks, marked `recovered`.
 
 from __future__ import annotations
 
+import struct
 from collections import defaultdict
+from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
 import pyarrow as pa
-from numpy.typing import NDArray
 
-from analysis.index import decode, rows, tables
+from analysis.index import decode, rows
 from analysis.index.errors import DamagedFileError
-from analysis.index.mcapfile import McapFile
-from analysis.index.spans import Spans
+from analysis.index.mcapfile import Data, McapFile
+from analysis.index.spans import NO_SPANS
 from recorder.log import topics
 from schemas import SCHEMA_VERSION
 from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
@@ -48,9 +48,18 @@ class EpisodeRows:
 
 
 def scan(
-    data: bytes, identity: FileIdentity, episode_id: int, *, clouds: bool = False
+    data: Data, identity: FileIdentity, episode_id: int, *, clouds: bool = False
 ) -> EpisodeRows:
     """The rows of one episode file's content; raises `DamagedFileError` when it has none."""
+    parts = scan_parts(data, identity, episode_id, clouds=clouds)
+    return EpisodeRows(parts.status, rows.tables_of([parts]))
+
+
+def scan_parts(
+    data: Data, identity: FileIdentity, episode_id: int, *, clouds: bool = False
+) -> rows.EpisodeParts:
+    """`scan`'s rows before they are Arrow tables (the indexer makes those per batch);
+    they hold nothing of `data`, which may be a buffer reused for the next file."""
     file = McapFile.parse(data)
     meta = file.metadata.get(topics.METADATA_NAME)
     by_topic = {channel.topic: channel for channel in file.channels.values()}
@@ -75,49 +84,27 @@ def scan(
         for ref in file.chunks:
             ref.message_indexes = None  # count every channel's messages by walking
     wanted = {t.name: by_topic[t.name].id for t in _SMALL_TOPICS if t.name in by_topic}
-    scene_id = wanted.get(topics.SCENE_POINTS.name, -1)
-    transforms_id = wanted.get(topics.GRIPPER_TRANSFORMS.name, -1)
-    states_ids = {wanted.get(t.name, -1) for t in topics.GRIPPER_STATES.values()}
-    payloads: dict[int, list[bytes]] = defaultdict(list)  # small topics: message by message
-    joined: dict[int, list[bytes]] = defaultdict(list)  # large ones: end to end, per chunk
-    times: dict[int, list[NDArray[np.int64]]] = defaultdict(list)
-    sizes: dict[int, list[NDArray[np.int64]]] = defaultdict(list)  # of the joined payloads
-    counts: dict[int, int] = defaultdict(int)
-    scene_sizes: list[int] = []
-    for ref in file.chunks:
-        records = file.read_chunk(ref)
-        for channel_id, spans in file.spans(ref, records, set(wanted.values())).items():
-            counts[channel_id] += len(spans.times)
-            if channel_id not in wanted.values():
-                continue
-            times[channel_id].append(spans.times)
-            if channel_id == transforms_id or channel_id in states_ids:
-                joined[channel_id].append(b"".join(spans.payloads(records)))
-                sizes[channel_id].append(spans.ends - spans.starts)
-            elif channel_id != scene_id or clouds:
-                payloads[channel_id].extend(spans.payloads(records))
-            if channel_id == scene_id:
-                scene_sizes.extend(_cloud_sizes(spans, records))
+    try:
+        found = file.messages(set(wanted.values()))
+    except (ValueError, IndexError, struct.error) as e:  # DamagedFileError passes through
+        raise DamagedFileError("corrupt", f"unparsable chunk ({type(e).__name__}: {e})") from e
+    counts = defaultdict(int, found.counts)
 
     def column(topic: topics.Topic) -> rows.Column:
-        channel_id = wanted.get(topic.name, -1)
-        stamps = np.concatenate(times[channel_id]) if times[channel_id] else np.zeros(0, np.int64)
-        lengths = np.concatenate(sizes[channel_id]) if sizes[channel_id] else np.zeros(0, np.int64)
-        return rows.Column(stamps, payloads[channel_id], b"".join(joined[channel_id]), lengths)
+        return rows.Column(found.data, found.spans.get(wanted.get(topic.name, -1), NO_SPANS))
 
     try:
         results = sorted(
-            (StepResult.FromString(p) for p in column(topics.STEP_RESULT).payloads),
+            (StepResult.FromString(p) for p in column(topics.STEP_RESULT).payloads()),
             key=lambda r: r.index,
         )
-        infos = [EpisodeInfo.FromString(p) for p in column(topics.EPISODE_INFO).payloads]
+        infos = [EpisodeInfo.FromString(p) for p in column(topics.EPISODE_INFO).payloads()]
         scene = column(topics.SCENE_POINTS)
+        scene_sizes = [decode.cloud_size(p) for p in scene.views()]
         steps = rows.steps(results, episode_id, scene.times, scene_sizes)
-        cloud_rows = rows.clouds(results, episode_id, scene) if clouds else tables.CLOUDS.empty()
+        cloud_rows = rows.clouds(results, episode_id, scene) if clouds else None
         states = {g: column(t) for g, t in topics.GRIPPER_STATES.items()}
-        trajectories = rows.trajectories(
-            results, episode_id, column(topics.GRIPPER_TRANSFORMS), states
-        )
+        trajectory = rows.trajectories(results, column(topics.GRIPPER_TRANSFORMS), states)
     except ValueError as e:  # includes protobuf's DecodeError
         raise DamagedFileError("corrupt", f"undecodable message ({e})") from e
     if file.statistics is not None:
@@ -128,7 +115,7 @@ def scan(
             file.statistics.message_end_time,
         )
     else:
-        seen = [t for chunks in times.values() for t in chunks if len(t)]
+        seen = [s.times for s in found.spans.values() if len(s.times)]
         n_messages = sum(counts.values())
         start = int(min(t.min() for t in seen)) if seen else 0
         end = int(max(t.max() for t in seen)) if seen else 0
@@ -140,9 +127,9 @@ def scan(
         "mtime_ns": identity.mtime_ns,
         "content_hash": identity.content_hash,
         "status": "ok" if file.complete else "recovered",
-        "seed": _int(meta.get("seed")),
-        "base_seed": _int(meta.get("base_seed")),
-        "episode_index": _int(meta.get("index")),
+        "seed": _int(meta, "seed", bits=64),
+        "base_seed": _int(meta, "base_seed", bits=64),
+        "episode_index": _int(meta, "index", bits=32),
         "software_version": meta.get("software_version"),
         "schema_version": SCHEMA_VERSION,
         "simulator": meta.get("simulator"),
@@ -162,23 +149,19 @@ def scan(
         (episode_id, c.topic, c.schema_name, c.schema_encoding, c.message_encoding, counts[c.id])
         for c in sorted(file.channels.values(), key=lambda c: c.id)
     ]
-    out = {
-        tables.EPISODES.name: pa.Table.from_pylist([episode], schema=tables.EPISODES.schema),
-        tables.STEPS.name: steps,
-        tables.TRAJECTORIES.name: trajectories,
-        tables.CHANNELS.name: rows.from_tuples(tables.CHANNELS, channel_rows),
-        tables.CLOUDS.name: cloud_rows,
-    }
-    return EpisodeRows(str(episode["status"]), out)
+    status = str(episode["status"])
+    return rows.EpisodeParts(
+        status, episode_id, episode, steps, trajectory, channel_rows, cloud_rows
+    )
 
 
-def _cloud_sizes(spans: Spans, records: bytes) -> list[int]:
-    view = memoryview(records)  # slices of a view copy nothing
-    return [
-        decode.cloud_size(view[a:b])
-        for a, b in zip(spans.starts.tolist(), spans.ends.tolist(), strict=True)
-    ]
-
-
-def _int(text: str | None) -> int | None:
-    return int(text) if text is not None and text.lstrip("-").isdigit() else None
+def _int(meta: Mapping[str, str], key: str, *, bits: int) -> int | None:
+    """A whole number of the `episode` metadata, None when absent or not a number; one
+    too large for its column makes the file damaged (rather than failing its batch)."""
+    text = meta.get(key)
+    if text is None or not text.lstrip("-").isdigit():
+        return None
+    value = int(text)
+    if not -(2 ** (bits - 1)) <= value < 2 ** (bits - 1):
+        raise DamagedFileError("corrupt", f"episode metadata {key} = {text} is out of range")
+    return value

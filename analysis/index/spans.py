@@ -26,11 +26,11 @@ class Spans:
     starts: NDArray[np.int64]
     ends: NDArray[np.int64]
 
+    def shifted(self, by: int) -> Spans:
+        return Spans(self.times, self.starts + by, self.ends + by)
+
     def payloads(self, data: bytes) -> list[bytes]:
         return [data[a:b] for a, b in zip(self.starts.tolist(), self.ends.tolist(), strict=True)]
-
-
-_NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))
 
 
 NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))

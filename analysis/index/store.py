@@ -15,7 +15,7 @@ from pathlib import Path
 import duckdb
 import pyarrow as pa
 
-from analysis.index import tables, views
+from analysis.index import rows, tables, views
 from recorder.exceptions import KnotlogError
 
 
@@ -32,20 +32,19 @@ class Known:
 
 @dataclass
 class Batch:
-    rows: dict[str, list[pa.Table]] = field(default_factory=dict)
+    episodes: list[rows.EpisodeParts] = field(default_factory=list)  # made Arrow when written
     errors: list[tuple[str, str, str, int, int, str | None]] = field(default_factory=list)
     replaced_ids: list[int] = field(default_factory=list)  # episodes whose rows go first
     replaced_paths: list[str] = field(default_factory=list)  # error rows that go first
     mtimes: list[tuple[str, int]] = field(default_factory=list)  # unchanged content, new mtime
     n_rows: int = 0
 
-    def add(self, rows: dict[str, pa.Table]) -> None:
-        for name, table in rows.items():
-            self.rows.setdefault(name, []).append(table)
-            self.n_rows += table.num_rows
+    def add(self, parts: rows.EpisodeParts) -> None:
+        self.episodes.append(parts)
+        self.n_rows += parts.n_rows
 
     def __len__(self) -> int:
-        return sum(len(t) for t in self.rows.get(tables.EPISODES.name, [])) + len(self.errors)
+        return len(self.episodes) + len(self.errors)
 
 
 def open_for_writing(path: Path) -> duckdb.DuckDBPyConnection:
@@ -103,10 +102,14 @@ def write(con: duckdb.DuckDBPyConnection, batch: Batch) -> None:
     con.execute("BEGIN")
     try:
         _delete(con, batch.replaced_ids, batch.replaced_paths)
-        for table in tables.EPISODE_TABLES:
-            parts = batch.rows.get(table.name)
-            if parts:
-                _insert(con, table.name, pa.concat_tables(parts))
+        if batch.episodes:
+            # One Arrow table per table and batch, one chunk per column: DuckDB scans an
+            # Arrow table record batch by record batch, and one per file costs more than
+            # its rows.
+            new = rows.tables_of(batch.episodes)
+            for table in tables.EPISODE_TABLES:
+                if new[table.name].num_rows:
+                    _insert(con, table.name, new[table.name])
         if batch.errors:
             _insert(con, tables.INDEX_ERRORS.name, _error_table(batch.errors))
         if batch.mtimes:
