@@ -22,7 +22,7 @@ demo:
     {{py}} -m recorder.cli review logs/default/episode-3.mcap --model logs/default/model-tsc.knotlog-model --save logs/default/review-episode-3.rrd
     @echo "open the review with: .venv/bin/rerun logs/default/review-episode-3.rrd"
 
-# A larger study: ~3,000 steps into logs/study (about an hour on 2 cores), indexed,
+# A larger study: ~3,000 steps into logs/study (about 80 minutes on 2 cores), indexed,
 # featurised and evaluated with nested cross-validation and the curves (logs/study/report).
 study steps="3000":
     {{py}} -m recorder.cli record --out logs/study --steps {{steps}} --seed 1 --workers 2 --resume
