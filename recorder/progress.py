@@ -35,7 +35,9 @@ class StepTally:
     episodes: int = 0  # finished episodes
     failures: int = 0
     labels: Counter[str] = field(default_factory=Counter)
-    knotted: set[int] = field(default_factory=set)  # seeds of episodes that tied a knot
+    # Seeds of episodes whose latest step left the overhand knot (one that a later step
+    # lost is not counted: the same as the index's `knot_tied`).
+    knotted: set[int] = field(default_factory=set)
     started: float = field(default_factory=time.perf_counter)
     resumed_steps: int = 0  # of `steps`, those found on disk (`--resume`): not in the rate
 
@@ -47,6 +49,8 @@ class StepTally:
         self.labels[result.label] += 1
         if result.overhand:
             self.knotted.add(result.episode)
+        else:
+            self.knotted.discard(result.episode)
 
     @property
     def elapsed_s(self) -> float:

@@ -116,3 +116,22 @@ def test_remove_beyond_deletes_only_this_base_seeds_later_episodes(tmp_path: Pat
     removed = dataset.remove_beyond(tmp_path, base_seed=0, last_index=0)
     assert sorted(p.name for p in removed) == ["episode-1.mcap", "episode-2.mcap"]
     assert sorted(dataset.episode_files(tmp_path)) == [0, 100_000]
+
+
+def test_a_knot_that_a_later_step_loses_is_not_counted_as_tied() -> None:
+    from recorder.progress import StepTally
+    from recorder.records import LABEL_FAILURE, StepResult
+
+    def step(episode: int, n: int, label: str, overhand: bool) -> StepResult:
+        return StepResult(episode, n, "tighten", label, "ok", "", "", overhand, 0, 1)
+
+    tally = StepTally()
+    for result in (
+        step(1, 0, "pass_through", True),
+        step(2, 0, "pass_through", True),
+        step(1, 1, LABEL_FAILURE, False),  # knot_lost
+        step(2, 1, "tighten", True),
+    ):
+        tally.add(result)
+    assert tally.knotted == {2}
+    assert "knots tied    1" in tally.summary_lines()
