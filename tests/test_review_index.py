@@ -83,12 +83,16 @@ def test_a_where_matching_nothing_is_one_line_and_exit_1(
     assert run.code == 1 and run.err.count("\n") == 1 and "no indexed step matches" in run.err
 
 
+def _writable_copy(db: Path, tmp_path: Path) -> Path:
+    """The module's index and its logs copied, so a test may write to the index."""
+    shutil.copytree(db.parent, tmp_path / "logs")
+    return tmp_path / "logs" / db.name
+
+
 def test_predictions_in_the_index_are_shown_right_or_wrong(
     db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    copy = tmp_path / "logs"
-    shutil.copytree(db.parent, copy)
-    copied = copy / db.name
+    copied = _writable_copy(db, tmp_path)
     with duckdb.connect(str(copied)) as con:
         steps = con.execute("SELECT episode_id, step, label FROM steps ORDER BY 1, 2").fetchall()
         con.execute(
@@ -116,9 +120,7 @@ def test_predictions_in_the_index_are_shown_right_or_wrong(
 def test_an_episode_reviewed_with_its_index_takes_the_indexs_predictions(
     db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    copy = tmp_path / "logs"
-    shutil.copytree(db.parent, copy)
-    copied = copy / db.name
+    copied = _writable_copy(db, tmp_path)
     with duckdb.connect(str(copied)) as con:
         episode_id, path, step, label = con.execute(
             "SELECT e.episode_id, e.path, s.step, s.label FROM steps s JOIN episodes e "
@@ -130,7 +132,9 @@ def test_an_episode_reviewed_with_its_index_takes_the_indexs_predictions(
             [episode_id, step, label],
         )
     rrd_path = tmp_path / "one.rrd"
-    run = knotlog(capsys, "review", str(copy / path), "--db", str(copied), "--save", str(rrd_path))
+    run = knotlog(
+        capsys, "review", str(copied.parent / path), "--db", str(copied), "--save", str(rrd_path)
+    )
     assert run.code == 0, run.err
     texts = [t for _, t in read_rrd(rrd_path).texts["/log"]]
     assert texts[0].startswith(f"episode {episode_id} step {step}: ")
@@ -140,9 +144,7 @@ def test_an_episode_reviewed_with_its_index_takes_the_indexs_predictions(
 def test_a_trained_model_file_gives_every_replayed_step_a_prediction(
     db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    copy = tmp_path / "logs"
-    shutil.copytree(db.parent, copy)
-    copied, model = copy / db.name, tmp_path / "traj.knotlog-model"
+    copied, model = _writable_copy(db, tmp_path), tmp_path / "traj.knotlog-model"
     assert knotlog(capsys, "features", "--db", str(copied), "--kind", "traj").code == 0
     trained = knotlog(
         capsys, "train", "--db", str(copied), "--features", "traj", "--out", str(model)

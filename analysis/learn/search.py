@@ -20,10 +20,9 @@ from numpy.typing import NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.metrics import accuracy_score
 from sklearn.pipeline import Pipeline
-from sklearn.svm import SVC
 
 from analysis.learn.dataset import Block
-from analysis.learn.svm import CACHE_SIZE_MB, block_scaler, make_gram_svm
+from analysis.learn.svm import block_scaler, gram_svc, make_gram_svm
 
 
 class GramGridSearch(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
@@ -49,8 +48,7 @@ class GramGridSearch(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             gram = Z_train @ Z_train.T
             cross = Z_test @ Z_train.T
             for j, C in enumerate(grid):
-                svc = SVC(C=C, kernel="precomputed", cache_size=CACHE_SIZE_MB)
-                svc.fit(gram, y[train])
+                svc = gram_svc(C).fit(gram, y[train])
                 scores[j, k] = accuracy_score(y[test], svc.predict(cross))
         means = np.average(scores, axis=1)  # as GridSearchCV averages the folds
         self.best_index_ = int(np.argmax(means))  # the first of equal means

@@ -70,6 +70,11 @@ class VoteScoredSVM(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
         return out
 
 
+def gram_svc(C: float) -> SVC:
+    """LIBSVM's C-SVC on a precomputed Gram matrix, as every Gram fit makes it."""
+    return SVC(C=C, kernel="precomputed", cache_size=CACHE_SIZE_MB)
+
+
 class LinearGramSVC(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
     """LIBSVM's C-SVC with a linear kernel handed to it as a precomputed Gram matrix
     (one BLAS product) instead of LIBSVM computing each dot product itself: the same
@@ -82,8 +87,7 @@ class LinearGramSVC(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
 
     def fit(self, X: Any, y: Any) -> LinearGramSVC:
         X = np.ascontiguousarray(X, dtype=np.float64)
-        self.svc_ = SVC(C=self.C, kernel="precomputed", cache_size=CACHE_SIZE_MB)
-        self.svc_.fit(X @ X.T, y)
+        self.svc_ = gram_svc(self.C).fit(X @ X.T, y)
         self.X_fit_ = X
         self.classes_ = self.svc_.classes_
         return self
