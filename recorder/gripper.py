@@ -127,6 +127,16 @@ class Gripper:
             physicsClientId=self.client_id,
         )
 
+    def place_at(self, position: NDArray[np.float64], quat: NDArray[np.float64]) -> None:
+        """Put the gripper at rest on this pose (and its drive's target there) without
+        simulating the way: for motions far from the rope."""
+        cid = self.client_id
+        pb.resetBasePositionAndOrientation(
+            self.body_id, position.tolist(), quat.tolist(), physicsClientId=cid
+        )
+        pb.resetBaseVelocity(self.body_id, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        self.drive_to(position, quat)
+
     def pose(self) -> Pose:
         pos, orn = pb.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client_id)
         return Pose((pos[0], pos[1], pos[2]), (orn[0], orn[1], orn[2], orn[3]))
@@ -179,6 +189,12 @@ class Gripper:
         for hold in list(self.holds):
             self._release(hold)
         self._set_fingers(self.params.max_aperture_m / 2)
+
+    def set_opening(self, aperture_m: float | None) -> None:
+        """Open the jaws only this wide (None: the widest) before a grasp, so that closing
+        holds only what lies this close to the tool point."""
+        widest = self.params.max_aperture_m
+        self._set_fingers(min(widest, aperture_m if aperture_m is not None else widest) / 2)
 
     def check_slip(self) -> tuple[int, ...]:
         """Release links pulled out of the jaws; returns the links that slipped."""

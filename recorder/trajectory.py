@@ -16,6 +16,8 @@ class Waypoint:
     time_s: float
     pose: Pose
     closed: bool
+    # Jaw opening to hold while open (from this waypoint on); None: the gripper's widest.
+    opening_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,13 @@ class GripperTrajectory:
         closed_at_knot = np.array([w.closed for w in wps])
         closed = closed_at_knot[np.searchsorted(knots, t, side="right") - 1]
         return positions, np.asarray(quats, dtype=np.float64), closed
+
+    def openings(self, times_s: NDArray[np.float64]) -> list[float | None]:
+        """The open-jaw width asked for at these times (None: the gripper's widest)."""
+        knots = np.array([w.time_s for w in self.waypoints])
+        t = np.clip(np.asarray(times_s, dtype=np.float64), knots[0], knots[-1])
+        index = np.searchsorted(knots, t, side="right") - 1
+        return [self.waypoints[i].opening_m for i in index]
 
 
 @dataclass(frozen=True)

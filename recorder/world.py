@@ -93,6 +93,11 @@ class World:
             pb.stepSimulation(physicsClientId=self.client_id)
             self.time_ns += self.physics.time_step_ns
 
+    def coast(self) -> None:
+        """Advance the clock one tick without physics, for while nothing touches a rope
+        at rest (see `executor`): it would only lie there."""
+        self.time_ns += self.physics.time_step_ns
+
     def settle(self) -> bool:
         """Step until every rope link moves slower than 5 mm/s; False on time-out."""
         assert self.rope is not None

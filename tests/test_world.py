@@ -19,13 +19,15 @@ def _straight(world: World) -> None:
     world.settle()
 
 
-def _grasp_and_lift(at: np.ndarray, yaw: float = np.pi / 2) -> StepPlan:
+def _grasp_and_lift(
+    at: np.ndarray, yaw: float = np.pi / 2, opening_m: float | None = None
+) -> StepPlan:
     home = HOMES["right"]
     low = np.array([at[0], at[1], 0.006])
     waypoints = (
         Waypoint(0.0, home, False),
-        Waypoint(0.8, Pose.top_down(low + [0, 0, 0.06], yaw), False),
-        Waypoint(1.2, Pose.top_down(low, yaw), False),
+        Waypoint(0.8, Pose.top_down(low + [0, 0, 0.06], yaw), False, opening_m),
+        Waypoint(1.2, Pose.top_down(low, yaw), False, opening_m),
         Waypoint(1.35, Pose.top_down(low, yaw), True),
         Waypoint(2.0, Pose.top_down(low + [0, 0, 0.1], yaw), True),
         Waypoint(2.2, Pose.top_down(low + [0, 0, 0.1], yaw), False),
@@ -70,6 +72,47 @@ def test_a_grasp_aimed_five_centimetres_beside_the_rope_holds_nothing() -> None:
         beside = world.rope.link_positions()[20] + [0.0, 0.05, 0.0]
         trace = execute(world, _grasp_and_lift(beside))
         assert trace.missed_grasp
+
+
+def test_jaws_opened_three_centimetres_hold_nothing_that_lies_two_beside_the_tool() -> None:
+    # Jaws across the rope (yaw 0 puts the jaw axis along y, the rope along x): a rope
+    # 1.8 cm off the tool point lies between fingers opened 5 cm, outside fingers opened 3.
+    held = {}
+    for opening in (None, 0.03):
+        with World() as world:
+            _straight(world)
+            assert world.rope is not None
+            beside = world.rope.link_positions()[20] + [0.0, 0.018, 0.0]
+            trace = execute(world, _grasp_and_lift(beside, yaw=0.0, opening_m=opening))
+            held[opening] = trace.grasps[0][1]
+    assert held[None], "the widest jaws reach the rope"
+    assert held[0.03] == (), "jaws opened 3 cm do not"
+
+
+def test_a_motion_high_above_a_resting_rope_costs_no_physics_and_leaves_it_as_it_lay() -> None:
+    home = HOMES["right"]
+    above = Pose.top_down((0.0, 0.0, 0.2), 0.0)
+    waypoints = tuple(
+        Waypoint(t, pose, False) for t, pose in ((0.0, home), (1.0, above), (2.0, home))
+    )
+    plan = StepPlan("test", (GripperTrajectory("right", waypoints),))
+    with World() as world:
+        _straight(world)
+        assert world.rope is not None
+        before, start_ns = world.rope.link_positions(), world.time_ns
+        ticks = []
+        world_step = world.step
+        world.step = lambda n=1: (ticks.append(n), world_step(n))[1]  # type: ignore[method-assign]
+        trace = execute(world, plan)
+        after = world.rope.link_positions()
+    planned_ticks = int(np.ceil(plan.duration_s * 240))
+    assert sum(ticks) < planned_ticks / 4, "only the closing settle check steps physics"
+    assert np.allclose(before, after, atol=1e-5)
+    assert world.time_ns - start_ns >= plan.duration_s * 1e9
+    # The gripper still went where the plan says, sampled as always.
+    right = [g for g in trace.gripper_samples if g.gripper == "right"]
+    top = min(right, key=lambda g: abs(g.log_time_ns - start_ns - 1e9))
+    assert np.allclose(top.pose.position, (0.0, 0.0, 0.2), atol=1e-3)
 
 
 def test_worlds_run_one_after_another_without_leaking_bodies() -> None:

@@ -123,6 +123,7 @@ class Motion:
         home = HOMES[gripper]
         self.time_s = 0.0
         self.closed = False
+        self.opening_m: float | None = None  # open-jaw width asked for; None: the widest
         self.yaw = 0.0
         self.position = np.asarray(home.position)
         self.waypoints: list[Waypoint] = [Waypoint(0.0, home, False)]
@@ -133,7 +134,8 @@ class Motion:
             p[:2] += self.rng.normal(0.0, self.v.jitter_m, size=2)
         self.time_s += duration_s / self.v.speed_scale
         self.position = p
-        self.waypoints.append(Waypoint(self.time_s, Pose.top_down(p, self.yaw), self.closed))
+        pose = Pose.top_down(p, self.yaw)
+        self.waypoints.append(Waypoint(self.time_s, pose, self.closed, self.opening_m))
         return self
 
     def move(
@@ -142,10 +144,18 @@ class Motion:
         return self._add(position, duration_s, jitter)
 
     def grasp_at(
-        self, point: NDArray[np.float64], yaw: float, *, approach_m: float = 0.06
+        self,
+        point: NDArray[np.float64],
+        yaw: float,
+        *,
+        approach_m: float = 0.06,
+        aperture_m: float | None = None,
     ) -> Motion:
-        """Descend on a rope point with the jaws across it, then close."""
+        """Descend on a rope point with the jaws across it, then close. `aperture_m` opens
+        the jaws only that wide on the way down (None: the gripper's widest), so a grasp
+        next to another strand closes on this one alone."""
         self.yaw = yaw
+        self.opening_m = aperture_m
         target = np.asarray(point, dtype=np.float64).copy()
         target[:2] += self.v.grasp_offset_m
         target[2] = GRASP_HEIGHT_M
@@ -156,6 +166,7 @@ class Motion:
 
     def release(self, *, lift_m: float = 0.08) -> Motion:
         self.closed = False
+        self.opening_m = None
         self._add(self.position, 0.15, False)
         return self._add(self.position + [0.0, 0.0, lift_m], 0.3, False)
 

@@ -20,6 +20,12 @@ from recorder.primitives.base import (
 )
 from recorder.primitives.frames import xyz
 from recorder.primitives.loop_geometry import first_loop
+from recorder.primitives.tucked_end import (
+    END_APERTURE_M,
+    grasp_inside,
+    grasp_untraced,
+    working_end_grasp,
+)
 
 CARRY_M = 0.08  # high enough that the trailing tail rides over the far side
 EXIT_M = 0.07  # how far beyond the far side the end is laid
@@ -35,14 +41,20 @@ class PassThrough(Primitive):
         loop = first_loop(rope.skeleton_in_world, scene.topology)
         if loop is None:
             raise PlanningError(self.name, "no loop in view")
-        b = rope.point_at(0.985)
+        # Grasp the end alone: inside the loop, else where the skeleton did not trace it,
+        # else just behind the skeleton's (or the footprint's) working end.
+        b, tangent = (
+            grasp_inside(loop.points, scene.points_in_world, rope.ends_in_world[0])
+            or grasp_untraced(rope, scene.points_in_world)
+            or working_end_grasp(rope, scene.points_in_world)
+        )
         # The far side is the part of the loop straight across from the tucked end.
         r = loop.point_at(_far_fraction(loop.points, b))
         out = loop.outward(r)
         exit_xy = r[:2] + EXIT_M * out + np.asarray(variation.target_offset_m) * 0.5
         lift = CARRY_M * variation.height_scale
         m = Motion("right", variation, rng)
-        m.grasp_at(b, across(rope.tangent_at(0.985)))
+        m.grasp_at(b, across(tangent), aperture_m=END_APERTURE_M)
         m.move(xyz(b[:2], lift), 0.5, jitter=False)
         m.move(xyz(r[:2], lift), 0.8)
         m.move(xyz(exit_xy, 0.4 * lift), 0.6)

@@ -1,0 +1,178 @@
+"""Where to grasp the working end after `tuck_under`, read off the cloud: its last few
+centimetres lie inside the loop, just past the near side, where the perceived skeleton often
+stops short or wanders off, and a grasp at the skeleton's end closes on the near side too."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from recorder.perception import RopeEstimate
+
+Grasp = tuple[NDArray[np.float64], NDArray[np.float64]]  # a point, and the rope's direction
+
+# The tucked end lies a few centimetres from the near side: jaws opened the full 5 cm
+# close on both strands, and carrying the near side along undoes the tuck.
+END_APERTURE_M = 0.03
+EXPLAINED_M = 0.008  # cloud points this close to the skeleton are explained by it
+TAIL_LINK_M = 0.008  # neighbouring points of one unexplained tail are this close
+TAIL_SEED_M = 0.015  # a tail starts this close to the skeleton's working end
+# Shorter unexplained bits are the rope's rounded end, or a tip the skeleton nearly reached.
+MIN_TAIL_M = 0.03
+MAX_TAIL_M = 0.06  # a tucked tail is short: do not follow the footprint farther than this
+TIP_BACK_M = 0.011  # grasp this far behind the tip (as 0.985 of the rope does)
+
+
+def working_end_grasp(rope: RopeEstimate, points: NDArray[np.float32]) -> Grasp:
+    """Grasp point and rope direction at the working end, as the cloud shows it.
+
+    After tuck_under the end's last few centimetres lie just past the near side's crossing
+    and the skeleton often stops at that crossing, leaving the tucked tail unexplained; a
+    grasp there closes on the near side as well. So follow any unexplained part of the
+    footprint that leaves the skeleton's working end, and grasp just behind its tip."""
+    default = rope.point_at(0.985), rope.tangent_at(0.985)
+    cloud = np.asarray(points, dtype=np.float64)
+    if len(cloud) == 0:
+        return default
+    skel = rope.skeleton_in_world
+    d_skel = np.min(np.linalg.norm(cloud[:, None, :2] - skel[None, :, :2], axis=2), axis=1)
+    free = cloud[d_skel > EXPLAINED_M]
+    end = skel[-1]
+    if len(free) == 0:
+        return default
+    reach_all = np.linalg.norm(free[:, :2] - end[:2], axis=1)
+    free = free[reach_all < MAX_TAIL_M]
+    inside = np.linalg.norm(free[:, :2] - end[:2], axis=1) < TAIL_SEED_M
+    frontier = inside.copy()
+    while frontier.any():
+        grown = np.zeros(len(free), dtype=bool)
+        for q in free[frontier, :2]:
+            grown |= np.linalg.norm(free[:, :2] - q, axis=1) < TAIL_LINK_M
+        frontier = grown & ~inside
+        inside |= grown
+    tail = free[inside]
+    if len(tail) == 0:
+        return default
+    reach = np.linalg.norm(tail[:, :2] - end[:2], axis=1)
+    if float(reach.max()) < MIN_TAIL_M:
+        return default
+    tip = tail[int(np.argmax(reach))]
+    direction = np.zeros(3)
+    direction[:2] = (tip[:2] - end[:2]) / float(reach.max())
+    grasp = tip.copy()
+    grasp[:2] -= TIP_BACK_M * direction[:2]
+    return grasp, direction
+
+
+LOOP_CLEAR_M = 0.012  # footprint this far inside the loop's strands is not the loop
+INSIDE_LINK_M = 0.008  # neighbouring points of one strand inside the loop are this close
+MIN_INSIDE_M = 0.02  # a shorter bit inside the loop is a speck or a strand's edge
+# The jaws open END_APERTURE_M wide: a grasp this clear of the loop closes on the end alone.
+MIN_CLEARANCE_M = 0.5 * END_APERTURE_M + 0.003
+STANDING_CLEAR_M = 0.05  # a strand inside the loop this close to the standing end is it
+AXIS_REACH_M = 0.02  # the end's direction is fitted to the points this close to the grasp
+UNTRACED_REACH_M = 0.08  # an untraced tucked tip lies this close to the skeleton's end
+
+
+def grasp_inside(
+    loop: NDArray[np.float64], points: NDArray[np.float32], standing: NDArray[np.float64]
+) -> Grasp | None:
+    """Where to grasp the tucked end inside the loop, as the cloud shows it, and its
+    direction; None if no part of the footprint lies clear inside the loop.
+
+    tuck_under leaves the end's last centimetres inside the loop, past the near side.
+    The skeleton often stops at (or wanders off at) that crossing, so take the footprint
+    itself: of what lies inside the loop's outline and clear of its strands, grasp where
+    it is farthest from them, so the jaws close on the end and on no loop strand."""
+    flat = _flat(points)
+    outline = loop[:, :2]
+    if len(flat) == 0 or len(outline) < 4:
+        return None
+    keep = _inside(flat, outline)
+    return _clearest_strand(flat, keep, outline, standing)
+
+
+def grasp_untraced(rope: RopeEstimate, points: NDArray[np.float32]) -> Grasp | None:
+    """The same, for an end the skeleton did not trace: footprint near the skeleton's
+    working end that no part of the skeleton explains, grasped where it is clearest of
+    the skeleton's strands."""
+    flat = _flat(points)
+    skeleton = rope.skeleton_in_world[:, :2]
+    if len(flat) == 0:
+        return None
+    keep = np.linalg.norm(flat - rope.ends_in_world[1, :2], axis=1) < UNTRACED_REACH_M
+    return _clearest_strand(flat, keep, skeleton, rope.ends_in_world[0])
+
+
+def _flat(points: NDArray[np.float32]) -> NDArray[np.float64]:
+    """The cloud's footprint on the table, one point per millimetre cell."""
+    return np.unique(np.round(np.asarray(points, dtype=np.float64)[:, :2], 3), axis=0)
+
+
+def _clearest_strand(
+    flat: NDArray[np.float64],
+    keep: NDArray[np.bool_],
+    strands: NDArray[np.float64],
+    standing: NDArray[np.float64],
+) -> Grasp | None:
+    """Of the kept footprint points clear of `strands`, the strand piece (not the
+    standing end) with a point farthest from them: that point and the piece's direction."""
+    clearance = np.min(np.linalg.norm(flat[:, None, :] - strands[None, :, :], axis=2), axis=1)
+    keep = keep & (clearance > LOOP_CLEAR_M)
+    candidates, candidate_clearance = flat[keep], clearance[keep]
+    best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
+    for group in _groups(candidates, INSIDE_LINK_M):
+        pts = candidates[group]
+        if float(np.linalg.norm(np.ptp(pts, axis=0))) < MIN_INSIDE_M:
+            continue
+        if float(np.min(np.linalg.norm(pts - standing[:2], axis=1))) < STANDING_CLEAR_M:
+            continue  # the standing end, lying across the loop: not the end to carry
+        i = int(np.argmax(candidate_clearance[group]))
+        if best is None or candidate_clearance[group][i] > best[0]:
+            best = (float(candidate_clearance[group][i]), pts[i], pts)
+    if best is None or best[0] < MIN_CLEARANCE_M:
+        return None
+    _, centre, pts = best
+    local = pts[np.linalg.norm(pts - centre, axis=1) < AXIS_REACH_M]
+    # The strand's direction: the main axis of its points around the grasp.
+    _, _, axes = np.linalg.svd(local - local.mean(axis=0), full_matrices=False)
+    grasp = np.zeros(3)
+    grasp[:2] = local.mean(axis=0)
+    direction = np.zeros(3)
+    direction[:2] = axes[0]
+    return grasp, direction
+
+
+def _inside(xy: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Even-odd rule: which points lie inside the closed polygon."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    x, y = xy[:, 0:1], xy[:, 1:2]
+    straddles = (a[None, :, 1] > y) != (b[None, :, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_cross = a[None, :, 0] + (y - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (
+            b[None, :, 1] - a[None, :, 1]
+        )
+    return np.asarray(np.sum(straddles & (x < x_cross), axis=1) % 2 == 1)
+
+
+def _groups(xy: NDArray[np.float64], link_m: float) -> list[NDArray[np.int64]]:
+    """Indices of the connected groups of points, linked when this close."""
+    unseen = np.ones(len(xy), dtype=bool)
+    groups: list[NDArray[np.int64]] = []
+    for start in range(len(xy)):
+        if not unseen[start]:
+            continue
+        member = np.zeros(len(xy), dtype=bool)
+        member[start] = True
+        frontier = member.copy()
+        while frontier.any():
+            d = np.min(np.linalg.norm(xy[:, None, :] - xy[None, frontier, :], axis=2), axis=1)
+            grown = (d < link_m) & ~member
+            member |= grown
+            frontier = grown
+        unseen &= ~member
+        groups.append(np.flatnonzero(member))
+    return groups
