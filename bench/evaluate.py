@@ -52,7 +52,7 @@ def _row(cells: list[str]) -> str:
 
 
 def _fits_s(
-    data: Prepared, y: NDArray[np.str_], splits: list, C: float, *, make: Any = make_gram_svm
+    data: Prepared, y: NDArray[np.str_], splits: list[Any], C: float, *, make: Any = make_gram_svm
 ) -> float:
     started = time.perf_counter()
     for _ in cross_folds(make(C, data.blocks), data.X, y, splits, bar=Bar(), workers=1):

@@ -46,6 +46,8 @@ class Timers:
     def __init__(self) -> None:
         self.seconds = dict.fromkeys(BUCKETS, 0.0)
         self.simulated_ns = 0
+        self.ticks = 0  # stepped by physics
+        self.coasted_ticks = 0  # advanced without physics (see recorder.executor)
         self._children: list[float] = []  # per open timed call: time spent in timed callees
 
     def wrap(self, bucket: str, fn: Callable[P, R]) -> Callable[P, R]:
@@ -75,12 +77,21 @@ def instrumented(timers: Timers) -> Iterator[None]:
     original_step = World.step
     timed_step = timers.wrap("physics", original_step)
 
+    original_coast = World.coast
+
     def step(self: World, n: int = 1) -> None:
         timers.simulated_ns += n * self.physics.time_step_ns
+        timers.ticks += n
         timed_step(self, n)
 
+    def coast(self: World) -> None:
+        timers.coasted_ticks += 1
+        original_coast(self)
+
     undo.append((World, "step", original_step))
+    undo.append((World, "coast", original_coast))
     World.step = step  # type: ignore[method-assign]
+    World.coast = coast  # type: ignore[method-assign]
     for bucket, module_name, name in TIMED_FUNCTIONS:
         original = getattr(importlib.import_module(module_name), name)
         wrapped = timers.wrap(bucket, original)
@@ -144,6 +155,13 @@ def report(steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim
     if physics_s > 0:
         rate = timers.simulated_ns * 1e-9 / physics_s / raw_rt
         table.add_row("episodes, physics ticks/s", f"{ticks_per_s * rate:,.0f}", f"{rate:.2f}×")
+    all_ticks = timers.ticks + timers.coasted_ticks
+    if all_ticks:
+        table.add_row(
+            "ticks coasted (grippers high, rope at rest: no physics)",
+            f"{timers.coasted_ticks:,} of {all_ticks:,} ({timers.coasted_ticks / all_ticks:.0%})",
+            "",
+        )
     other_s = wall_s - sum(timers.seconds.values())
     for bucket, seconds in [*timers.seconds.items(), ("other", other_s)]:
         ratio = f"{seconds / raw_equivalent_s:.2f}×" if raw_equivalent_s > 0 else "-"
