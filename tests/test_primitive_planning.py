@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from recorder.perception import RopeEstimate
 from recorder.primitives import Scene
+from recorder.primitives.footprint_loop import footprint_loop
 from recorder.primitives.tighten import _tips
 from recorder.primitives.tucked_end import END_APERTURE_M, grasp_inside
 from recorder.topology import analyse
@@ -76,3 +77,19 @@ def test_no_grasp_is_made_up_when_nothing_lies_inside_the_loop() -> None:
     loop = 0.05 * np.column_stack([np.cos(angle), np.sin(angle)])
     cloud = footprint(loop)
     assert grasp_inside(np.column_stack([loop, np.zeros(80)]), cloud, np.zeros(3)) is None
+
+
+def test_the_loop_is_read_off_the_footprint_where_the_skeleton_misses_it() -> None:
+    angle = np.linspace(0.0, 2 * np.pi, 80)
+    ring = 0.05 * np.column_stack([np.cos(angle), np.sin(angle)])
+    end = np.column_stack([np.linspace(0.08, 0.01, 30), np.zeros(30)])  # tucked, 4 cm in
+    standing = np.column_stack([np.linspace(-0.05, -0.25, 40), np.linspace(0.0, -0.1, 40)])
+    cloud = np.vstack([footprint(ring), footprint(end), footprint(standing)])
+    loop = footprint_loop(cloud.astype(np.float32), np.array([-0.25, -0.1, 0.0]))
+    assert loop is not None
+    assert np.linalg.norm(loop.centre_xy) < 0.006, loop.centre_xy
+    radius = np.linalg.norm(loop.points[:, :2], axis=1)
+    assert np.all(np.abs(radius - 0.05) < 0.006), "the loop follows the rope round the hole"
+    grasp = grasp_inside(loop.points, cloud, np.array([-0.25, -0.1, 0.0]))
+    assert grasp is not None and 0.005 < grasp[0][0] < 0.04, "the end inside it is grasped"
+    assert footprint_loop(footprint(standing).astype(np.float32), np.zeros(3)) is None

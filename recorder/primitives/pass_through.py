@@ -18,6 +18,7 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
+from recorder.primitives.footprint_loop import footprint_loop
 from recorder.primitives.frames import xyz
 from recorder.primitives.loop_geometry import first_loop
 from recorder.primitives.tucked_end import (
@@ -38,7 +39,10 @@ class PassThrough(Primitive):
 
     def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
         rope = scene.rope
-        loop = first_loop(rope.skeleton_in_world, scene.topology)
+        # The skeleton often misses the tucked rope's crossing; the footprint shows the loop.
+        loop = first_loop(rope.skeleton_in_world, scene.topology) or footprint_loop(
+            scene.points_in_world, rope.ends_in_world[0]
+        )
         if loop is None:
             raise PlanningError(self.name, "no loop in view")
         # Grasp the end alone: inside the loop, else where the skeleton did not trace it,

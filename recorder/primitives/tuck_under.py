@@ -29,6 +29,9 @@ END_OUT_M = 0.035  # the end is laid this far outside it, so its tip ends clear 
 SWING_M = 0.11  # after swinging out this far
 SWEEP_M = 0.08  # the near side is carried this far out, over the end
 LIFT_M = 0.06
+# The left jaws open only this wide on the near side: at the full 5 cm they often closed on
+# a second strand too, and the held loop was dragged with the end.
+NEAR_SIDE_APERTURE_M = 0.035
 
 
 class TuckUnder(Primitive):
@@ -48,7 +51,7 @@ class TuckUnder(Primitive):
 
         # Left: hold the near side down while the end is brought in beside it.
         left = Motion("left", variation, rng)
-        left.grasp_at(q, across(along))
+        left.grasp_at(q, across(along), aperture_m=NEAR_SIDE_APERTURE_M)
 
         # Right: swing the end out wide, back towards the crossing, then bring it in
         # radially, so the tail stays clear of the sweep and its last stretch points at q.
