@@ -64,10 +64,9 @@ def execute(world: World, plan: StepPlan) -> StepTrace:
     sampled = {t.gripper: t.sample(tick_times_s) for t in plan.trajectories}
     # Only trajectories that ask for a narrower open jaw drive the fingers while open.
     openings = {
-        t.gripper: o
+        t.gripper: t.openings(tick_times_s)
         for t in plan.trajectories
         if any(w.opening_m is not None for w in t.waypoints)
-        for o in [t.openings(tick_times_s)]
     }
     commanded: dict[str, float | None] = {}
     # While every gripper is open and high above a rope at rest (coming in from home,

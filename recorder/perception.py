@@ -219,7 +219,7 @@ def _order_with(
     # Ends meeting no crossing are tips, or face each other across a dropout.
     loose = [(s, k) for s in range(len(strands)) for k in (0, 1) if (s, k) not in partner]
     if len(loose) > 1:
-        group = _components(np.array([_end_point(e, strands) for e in loose]), 0.03)
+        group = components(np.array([_end_point(e, strands) for e in loose]), 0.03)
         for g in sorted(set(group.tolist())):
             members = [e for e, h in zip(loose, group, strict=True) if h == g]
             partner.update(_pair_straight(members, strands))
@@ -253,7 +253,7 @@ def _junctions(
         grown = np.unique(np.concatenate(tree.query_ball_point(xy[core], 0.012)).astype(np.intp))
         # Link generously: the under strand can peek out between the over strand and
         # its parallax shadow, and that still belongs to the same crossing.
-        label[grown] = _components(xy[grown], 0.01)
+        label[grown] = components(xy[grown], 0.01)
         if raised is not None:
             label = _split_flat(xy, label, wide, raised)
     return label
@@ -289,7 +289,7 @@ def _split_flat(
             continue
         near, _ = cKDTree(xy[core]).query(xy[far])
         keep = far[near <= 0.006]
-        parts = _components(xy[keep], 0.01)
+        parts = components(xy[keep], 0.01)
         out[keep] = parts + next_label
         next_label += int(parts.max()) + 1
     # Relabel densely, in a fixed order.
@@ -305,7 +305,7 @@ def _strands(xy: Array, junction: NDArray[np.int64]) -> tuple[list[Array], dict[
     crossing = np.flatnonzero(junction >= 0)
     near_crossing = cKDTree(xy[crossing]) if len(crossing) else None
     strands: list[Array] = []
-    label = _components(xy[free], _LINK_M)
+    label = components(xy[free], _LINK_M)
     for k in range(int(label.max()) + 1 if len(label) else 0):
         member = xy[free[label == k]]
         along = _along_band(member)
@@ -547,12 +547,14 @@ def _largest_cluster(pts: Array, radius: float) -> Array:
         return pts
     # Link coarse cells rather than points: far fewer pairs to look at.
     cells, member = np.unique(np.floor(pts[:, :2] / 0.01), axis=0, return_inverse=True)
-    label = _components(cells * 0.01, 0.031)[member.ravel()]
+    label = components(cells * 0.01, 0.031)[member.ravel()]
     biggest: Array = pts[label == np.argmax(np.bincount(label))]
     return biggest
 
 
-def _components(xy: Array, link: float) -> NDArray[np.int64]:
+def components(xy: Array, link: float) -> NDArray[np.int64]:
+    """Label of each point's connected group, points linked when at most `link` apart;
+    labels count up in the order of each group's first point."""
     pairs = cKDTree(xy).query_pairs(link, output_type="ndarray").reshape(-1, 2)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(xy),) * 2)
     return np.asarray(connected_components(graph, directed=False)[1], dtype=np.int64)

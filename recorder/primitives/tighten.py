@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from recorder.exceptions import PlanningError
+from recorder.perception import components
 from recorder.primitives.base import (
     Motion,
     Outcome,
@@ -98,18 +99,9 @@ def _tips(
         [np.linalg.norm(flat[n].mean(axis=0) - p) for n, p in zip(neighbours, flat, strict=True)]
     )
     tip_like = (count <= TIP_SPARSE * np.median(count)) & (behind >= TIP_ONE_SIDED * TIP_REACH_M)
-    groups: list[list[int]] = []
-    left = set(np.flatnonzero(tip_like).tolist())
-    while left:
-        todo = [left.pop()]
-        group = list(todo)
-        while todo:
-            for j in tree.query_ball_point(flat[todo.pop()], TIP_CLUSTER_M):
-                if j in left:
-                    left.remove(j)
-                    group.append(j)
-                    todo.append(j)
-        groups.append(group)
+    candidates = np.flatnonzero(tip_like)
+    labels = components(flat[candidates], TIP_CLUSTER_M)
+    groups = [candidates[labels == label].tolist() for label in np.unique(labels)]
     # Sparsest first: a tip sees about half a strand, while a tight bend (or a knot so
     # compact that the median point lies in it) can pass the tests with twice that.
     groups.sort(key=lambda g: (float(np.median(count[g])), -len(g)))

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from recorder.perception import components
+
 if TYPE_CHECKING:
     from recorder.perception import RopeEstimate
 
@@ -45,14 +47,9 @@ def working_end_grasp(rope: RopeEstimate, points: NDArray[np.float32]) -> Grasp:
         return default
     reach_all = np.linalg.norm(free[:, :2] - end[:2], axis=1)
     free = free[reach_all < MAX_TAIL_M]
-    inside = np.linalg.norm(free[:, :2] - end[:2], axis=1) < TAIL_SEED_M
-    frontier = inside.copy()
-    while frontier.any():
-        grown = np.zeros(len(free), dtype=bool)
-        for q in free[frontier, :2]:
-            grown |= np.linalg.norm(free[:, :2] - q, axis=1) < TAIL_LINK_M
-        frontier = grown & ~inside
-        inside |= grown
+    seed = np.linalg.norm(free[:, :2] - end[:2], axis=1) < TAIL_SEED_M
+    group = components(free[:, :2], TAIL_LINK_M)
+    inside = np.isin(group, group[seed])
     tail = free[inside]
     if len(tail) == 0:
         return default
@@ -124,7 +121,9 @@ def _clearest_strand(
     keep = keep & (clearance > LOOP_CLEAR_M)
     candidates, candidate_clearance = flat[keep], clearance[keep]
     best: tuple[float, NDArray[np.float64], NDArray[np.float64]] | None = None
-    for group in _groups(candidates, INSIDE_LINK_M):
+    labels = components(candidates, INSIDE_LINK_M)
+    for label in np.unique(labels):
+        group = np.flatnonzero(labels == label)
         pts = candidates[group]
         if float(np.linalg.norm(np.ptp(pts, axis=0))) < MIN_INSIDE_M:
             continue
@@ -156,23 +155,3 @@ def _inside(xy: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np
             b[None, :, 1] - a[None, :, 1]
         )
     return np.asarray(np.sum(straddles & (x < x_cross), axis=1) % 2 == 1)
-
-
-def _groups(xy: NDArray[np.float64], link_m: float) -> list[NDArray[np.int64]]:
-    """Indices of the connected groups of points, linked when this close."""
-    unseen = np.ones(len(xy), dtype=bool)
-    groups: list[NDArray[np.int64]] = []
-    for start in range(len(xy)):
-        if not unseen[start]:
-            continue
-        member = np.zeros(len(xy), dtype=bool)
-        member[start] = True
-        frontier = member.copy()
-        while frontier.any():
-            d = np.min(np.linalg.norm(xy[:, None, :] - xy[None, frontier, :], axis=2), axis=1)
-            grown = (d < link_m) & ~member
-            member |= grown
-            frontier = grown
-        unseen &= ~member
-        groups.append(np.flatnonzero(member))
-    return groups
