@@ -15,7 +15,7 @@ LABEL_FAILURE = "failure"
 
 @dataclass(frozen=True)
 class EpisodeSettings:
-    noise: float = 0.6  # scales every per-step variation; 0 = nominal plans only
+    noise: float = 0.45  # scales every per-step variation; 0 = nominal plans only
     depth_noise_m: float = 0.0  # depth noise std at 1 m (grows with depth squared)
     max_failures: int = 4
     max_steps: int = 14
