@@ -38,9 +38,8 @@ class GripperTrajectory:
         """Positions (T, 3), xyzw quaternions (T, 4) and jaw states (T,) at these times,
         all at once: the executor samples a whole step before running it."""
         wps = self.waypoints
-        knots = np.array([w.time_s for w in wps])
-        t = np.clip(np.asarray(times_s, dtype=np.float64), knots[0], knots[-1])
-        seg = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(wps) - 2)
+        knots, t, reached = self._reached(times_s)
+        seg = np.clip(reached, 0, len(wps) - 2)
         span = np.maximum(knots[seg + 1] - knots[seg], 1e-9)
         u = np.clip((t - knots[seg]) / span, 0.0, 1.0)
         u = u * u * (3.0 - 2.0 * u)  # ease in and out of every waypoint
@@ -50,15 +49,22 @@ class GripperTrajectory:
         rotations = Rotation.from_quat([w.pose.orientation for w in wps])
         quats = Slerp(np.arange(len(wps), dtype=np.float64), rotations)(seg + u).as_quat()
         closed_at_knot = np.array([w.closed for w in wps])
-        closed = closed_at_knot[np.searchsorted(knots, t, side="right") - 1]
+        closed = closed_at_knot[reached]
         return positions, np.asarray(quats, dtype=np.float64), closed
 
     def openings(self, times_s: NDArray[np.float64]) -> list[float | None]:
         """The open-jaw width asked for at these times (None: the gripper's widest)."""
+        _, _, reached = self._reached(times_s)
+        return [self.waypoints[i].opening_m for i in reached]
+
+    def _reached(
+        self, times_s: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+        """Waypoint times, these times clipped to the trajectory, and per time the index
+        of the last waypoint reached (whose jaw settings hold until the next)."""
         knots = np.array([w.time_s for w in self.waypoints])
         t = np.clip(np.asarray(times_s, dtype=np.float64), knots[0], knots[-1])
-        index = np.searchsorted(knots, t, side="right") - 1
-        return [self.waypoints[i].opening_m for i in index]
+        return knots, t, np.searchsorted(knots, t, side="right") - 1
 
 
 @dataclass(frozen=True)
