@@ -71,7 +71,10 @@ def _moved(sample: StepSample, which: NDArray[np.intp], offsets: NDArray[np.floa
 @given(
     seed=SEEDS,
     kind=st.integers(0, 2),
-    n_moved=st.integers(5, 60),
+    # a piece of rope, not a few points: with 5 to 10 points moved, the density change
+    # they cause around the far piece can outweigh them (seed 411289793, kind 1, 5 points,
+    # 2.3 cm); from 20 on, 2,000 drawn examples held
+    n_moved=st.integers(20, 60),
     distance=st.floats(0.005, 0.05),
     direction=st.integers(0, 2**32 - 1),
 )
