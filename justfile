@@ -3,10 +3,19 @@ set shell := ["bash", "-euo", "pipefail", "-c"]
 
 venv := ".venv"
 py := venv + "/bin/python"
+latest := ".venv-latest"  # the newest versions pyproject.toml allows (`just setup-latest`)
 
-# Create the virtual environment and install knotlog with its dev tools.
+# Create the virtual environment and install knotlog with its dev tools, from the lock.
 setup:
     bash .ci/setup
+
+# The same in .venv-latest, with the newest versions pyproject.toml allows instead of the lock.
+setup-latest:
+    KNOTLOG_UNLOCKED=1 KNOTLOG_VENV={{latest}} bash .ci/setup
+
+# Rewrite lock/ with the newest versions pyproject.toml allows (installed in a throwaway venv).
+lock:
+    bash .ci/lock
 
 # The main job: record the default dataset (~300 steps) into logs/default, summarise one
 # file, index it, compute the features, evaluate them (the paper's Table 1 and beyond, in
@@ -33,6 +42,15 @@ study steps="3000":
 # Fast test suite (< 15 minutes).
 test *ARGS:
     {{py}} -m pytest -q {{ARGS}}
+
+# The fast test suite from the lock (.venv), then with the newest allowed versions (.venv-latest).
+test-both *ARGS:
+    bash .ci/setup
+    KNOTLOG_UNLOCKED=1 KNOTLOG_VENV={{latest}} bash .ci/setup
+    failed=""; \
+    echo "== from the lock ({{venv}})"; {{py}} -m pytest -q {{ARGS}} || failed="$failed lock"; \
+    echo "== newest allowed ({{latest}})"; {{latest}}/bin/python -m pytest -q {{ARGS}} || failed="$failed newest"; \
+    if [ -n "$failed" ]; then echo "test-both: failed with:$failed" >&2; exit 1; fi
 
 # Every test, including the slow ones.
 test-all *ARGS:

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recorder.executor import GripperSample, RopeSample
+from recorder.primitives.base import Plan, Variation
 
 LABEL_FAILURE = "failure"
 
@@ -57,3 +58,6 @@ class StepRecord:
     rope_samples: tuple[RopeSample, ...]
     rgb: NDArray[np.uint8] | None = None
     depth_m: NDArray[np.float32] | None = None
+    # What the policy commanded (None in records made without a policy, as in tests).
+    plan: Plan | None = None
+    variation: Variation | None = None

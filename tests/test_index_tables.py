@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from index_support import copy_episodes, knotlog, recorded, rows
+from policy_support import record_misaimed_episode
 
 from analysis.index import decode
 
@@ -15,6 +16,9 @@ from analysis.index import decode
 def indexed(recorded_one_worker: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     logs = tmp_path_factory.mktemp("tables") / "logs"
     copy_episodes(recorded_one_worker, logs)
+    # A failure step on purpose: the ready views must count one (the small recording
+    # may hold none: whether its episodes fail depends on the machine's arithmetic).
+    record_misaimed_episode(logs, index=7)
     return logs
 
 
@@ -109,3 +113,4 @@ def test_ready_views(indexed: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert all(n == total == len(labels) for n, total, labels in outcomes)
     failures = rows(db, "SELECT sum(failures) FROM failure_reasons")
     assert failures == rows(db, "SELECT count(*) FROM steps WHERE label = 'failure'")
+    assert rows(db, "SELECT reason FROM failure_reasons WHERE reason = 'missed_grasp'")

@@ -3,7 +3,9 @@ is not a finished knotlog episode."""
 
 from __future__ import annotations
 
+import platform
 import shutil
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -36,10 +38,21 @@ def test_info_summarises_seed_steps_topics_duration_and_size(
     assert [row.split()[0] for row in table[1:]] == [str(i) for i in range(n_steps)]
     assert all(row.split()[2] in (row.split()[1], "failure") for row in table[1:])
     topic_rows = {line.split()[0]: line.split() for line in lines[lines.index("  topics") + 2 :]}
-    assert len(topic_rows) == 11
+    assert len(topic_rows) == 12
     assert topic_rows["/step/result"][2] == str(n_steps)
     assert topic_rows["/tf/grippers"][-2:] == ["60.0", "Hz"]
     assert topic_rows["/rope/links"][-2:] == ["20.0", "Hz"]
+
+
+def test_info_shows_the_platform_in_one_line(
+    recorded_one_worker: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, _ = info(capsys, recorded_one_worker / "episode-0.mcap")
+    assert code == 0
+    (line,) = [line for line in out.splitlines() if line.startswith("  platform  ")]
+    assert f"numpy {metadata.version('numpy')}, scipy {metadata.version('scipy')}" in line
+    assert f"open3d {metadata.version('open3d')}, pybullet {metadata.version('pybullet')}" in line
+    assert f"{platform.machine()}, SIMD " in line and ", BLAS " in line
 
 
 def test_info_takes_several_files(

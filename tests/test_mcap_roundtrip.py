@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import json
 import math
+import platform
 from collections import defaultdict
 from collections.abc import Callable
+from importlib import metadata
 from pathlib import Path
 from statistics import median
 from typing import Any
@@ -22,6 +24,7 @@ Decoded = dict[str, list[tuple[int, Any]]]  # topic -> [(log time ns, message)]
 EXPECTED_TOPICS = {
     "/episode": "knotlog.EpisodeInfo",
     "/step/result": "knotlog.StepResult",
+    "/step/plan": "knotlog.StepPlan",
     "/camera/points": "foxglove.PointCloud",
     "/camera/calibration": "foxglove.CameraCalibration",
     "/tf/camera": "foxglove.FrameTransform",
@@ -109,6 +112,22 @@ def test_the_episode_metadata_holds_seed_versions_and_parameters(episode: Any) -
     assert (intrinsics["width"], intrinsics["height"]) == (640, 480)
     assert len(intrinsics["K"]) == 9 and len(intrinsics["P"]) == 12
     assert json.loads(meta["camera_pose"])["position"] == [0.0, 0.0, 1.0]
+
+
+def test_the_episode_metadata_records_the_platform_it_was_recorded_on(episode: Any) -> None:
+    """Versions as the installed distributions state them, and numpy's SIMD as this
+    process runs it (the recording ran in the same environment)."""
+    _, _, meta, _ = episode
+    recorded = json.loads(meta["platform"])
+    for name in ("numpy", "scipy", "open3d", "pybullet"):
+        assert recorded[name] == metadata.version(name)
+    assert recorded["python"] == platform.python_version()
+    assert recorded["machine"] == platform.machine()
+    umath = np._core._multiarray_umath
+    assert recorded["simd"]["baseline"] == list(umath.__cpu_baseline__)
+    enabled = [f for f in umath.__cpu_dispatch__ if umath.__cpu_features__[f]]
+    assert recorded["simd"]["dispatched"] == enabled
+    assert recorded["blas"] and all(lib["library"] and lib["kernels"] for lib in recorded["blas"])
 
 
 def test_step_results_tile_the_episode_in_simulation_time(episode: Any) -> None:

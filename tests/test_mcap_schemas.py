@@ -1,5 +1,5 @@
 """The schemas: generated code in step with the .proto files, self-contained descriptor
-sets, and one list of topics that the README documents."""
+sets, and one list of topics and metadata keys that the README documents."""
 
 from __future__ import annotations
 
@@ -58,3 +58,11 @@ def test_the_readme_documents_every_topic_as_the_constants_module_says() -> None
         assert rate.startswith(topic.rate), (topic.name, rate)
         assert frame == f"`{topic.frame}`" if topic.frame != "-" else frame == "-"
     assert set(rows) == {t.name for t in topics.TOPICS}
+
+
+def test_the_readme_names_every_metadata_key_the_constants_module_lists() -> None:
+    readme = (REPO / "README.md").read_text()
+    paragraph = readme[readme.index("**Metadata.**") :].split("\n\n")[0]
+    named = set(re.findall(r"`([a-z_]+)`", paragraph))
+    missing = [key for key in topics.METADATA_KEYS if key not in named]
+    assert not missing, f"README's metadata paragraph lacks {missing}"

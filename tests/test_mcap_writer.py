@@ -50,6 +50,7 @@ def header(*, images: bool = False) -> EpisodeHeader:
         images=images,
         camera=Camera.overhead(),
         simulator="pybullet test",
+        platform={"numpy": "test"},
         episode_settings={"noise": 0.5},
         rope_params={},
         gripper_params={},

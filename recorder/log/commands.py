@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from recorder.cli import episode_settings, simulator_import, step_target
-from recorder.log import dataset, topics
+from recorder.log import dataset, platform_info, topics
 from recorder.log.reader import EpisodeReader, TopicSummary
 from recorder.log.recording import EpisodeDone, RecordConfig
 from recorder.log.schedule import Schedule
@@ -129,6 +129,7 @@ def describe(log: EpisodeReader) -> list[str]:
         f"  seed      {meta['seed']} (base seed {meta['base_seed']}, index {meta['index']})",
         f"  recorded  knotlog {meta['software_version']}, schema {meta['schema_version']}, "
         f"{meta['simulator']}, images {'yes' if meta['images'] == 'true' else 'no'}",
+        f"  platform  {platform_info.describe(meta.get('platform'))}",
         f"  duration  {_seconds(duration_ns)} of simulation time "
         f"({_seconds(log.start_ns)} to {_seconds(log.end_ns)})",
         f"  size      {_size(log.size_bytes)}, {log.chunk_count} chunks, "

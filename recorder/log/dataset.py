@@ -7,6 +7,7 @@ in its folder; `--overwrite` and `--resume` delete only those, never anything el
 from __future__ import annotations
 
 import contextlib
+import json
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -87,15 +88,55 @@ def finished_episodes(
             )
         with EpisodeReader(path) as log:
             for key, value in expected_metadata.items():
-                if key in topics.PER_EPISODE_KEYS:
+                if key in topics.PER_EPISODE_KEYS or log.metadata.get(key) == value:
                     continue
-                if log.metadata.get(key) != value:
+                change = difference(key, log.metadata.get(key), value)
+                if key == "platform":
                     raise KnotlogError(
-                        f"{path} was recorded with other settings ({key} "
-                        f"{log.metadata.get(key)!r}, now {value!r}): use --overwrite"
+                        f"{path} was recorded on another platform ({change}): complete it where "
+                        "it was recorded (the same machine and lock), or use --overwrite"
                     )
+                raise KnotlogError(
+                    f"{path} was recorded with other settings ({change}): use --overwrite"
+                )
             found[index] = log.step_results()
     return found
+
+
+def difference(key: str, recorded: str | None, now: str) -> str:
+    """How a metadata value differs, in a few words: for JSON objects the fields that
+    differ (`platform.numpy '2.3.5', now '2.4.6'`), else the two values."""
+    if recorded is None:
+        return f"{key} not recorded"
+    try:
+        old, new = json.loads(recorded), json.loads(now)
+    except ValueError:
+        old = new = None
+    if not (isinstance(old, dict) and isinstance(new, dict)):
+        return f"{key} {recorded!r}, now {now!r}"
+    old, new = _leaves(key, old), _leaves(key, new)
+    changes = [
+        f"{field} {_show(old, field)}, now {_show(new, field)}"
+        for field in sorted(old.keys() | new.keys())
+        if field not in old or field not in new or old[field] != new[field]
+    ]
+    return "; ".join(changes) or f"{key} {recorded!r}, now {now!r}"
+
+
+def _leaves(prefix: str, value: dict[str, object]) -> dict[str, object]:
+    """A JSON object's values by dotted path, nested objects flattened."""
+    out: dict[str, object] = {}
+    for name, item in value.items():
+        path = f"{prefix}.{name}"
+        out.update(_leaves(path, item) if isinstance(item, dict) else {path: item})
+    return out
+
+
+def _show(values: dict[str, object], field: str) -> str:
+    if field not in values:
+        return "absent"
+    value = values[field]
+    return repr(value) if isinstance(value, str) else json.dumps(value)
 
 
 def remove_beyond(out: Path, *, base_seed: int, last_index: int) -> list[Path]:

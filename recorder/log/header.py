@@ -30,6 +30,7 @@ class EpisodeHeader:
     images: bool
     camera: Camera
     simulator: str  # e.g. "pybullet 3.2.7"
+    platform: Mapping[str, object]  # recorder.log.platform_info.platform_info()
     episode_settings: Mapping[str, object]
     rope_params: Mapping[str, object]
     gripper_params: Mapping[str, object]
@@ -61,6 +62,7 @@ class EpisodeHeader:
             "software_version": self.software_version,
             "schema_version": str(self.schema_version),
             "simulator": self.simulator,
+            "platform": compact_json(dict(self.platform)),
             "images": "true" if self.images else "false",
             "episode_settings": compact_json(dict(self.episode_settings)),
             "rope_params": compact_json(dict(self.rope_params)),

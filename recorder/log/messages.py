@@ -24,11 +24,13 @@ from numpy.typing import NDArray
 from recorder.log import topics
 from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
 from schemas.generated.knotlog.gripper_state_pb2 import GripperState
+from schemas.generated.knotlog.step_plan_pb2 import StepPlan
 from schemas.generated.knotlog.step_result_pb2 import StepResult
 
 if TYPE_CHECKING:
     from recorder.camera import Camera
     from recorder.executor import GripperSample
+    from recorder.primitives.base import Plan, Variation
     from recorder.records import StepResult as StepOutcome
 
 # Every message class a log uses, by its full name (= the MCAP schema name).
@@ -37,6 +39,7 @@ MESSAGE_CLASSES: dict[str, type[Message]] = {
     for cls in (
         EpisodeInfo,
         StepResult,
+        StepPlan,
         GripperState,
         PointCloud,
         CameraCalibration,
@@ -191,3 +194,45 @@ def step_result(result: StepOutcome) -> StepResult:
         start_time_ns=result.start_time_ns,
         end_time_ns=result.end_time_ns,
     )
+
+
+def step_plan(
+    plan: Plan,
+    variation: Variation,
+    *,
+    episode_seed: int,
+    index: int,
+    primitive: str,
+    time_ns: int,
+) -> StepPlan:
+    """The step's commanded plan (`recorder.primitives.Plan`) and the variation drawn for it."""
+    message = StepPlan(
+        timestamp=timestamp(time_ns), episode_seed=episode_seed, index=index, primitive=primitive
+    )
+    v = message.variation
+    v.grasp_offset_x_m, v.grasp_offset_y_m = variation.grasp_offset_m
+    v.target_offset_x_m, v.target_offset_y_m = variation.target_offset_m
+    v.height_scale, v.speed_scale, v.jitter_m = (
+        variation.height_scale,
+        variation.speed_scale,
+        variation.jitter_m,
+    )
+    for trajectory in plan.trajectories:
+        gripper = message.grippers.add(gripper=trajectory.gripper)
+        for w in trajectory.waypoints:
+            (x, y, z), (qx, qy, qz, qw) = w.pose.position, w.pose.orientation
+            waypoint = gripper.waypoints.add(
+                time_s=w.time_s, x=x, y=y, z=z, qx=qx, qy=qy, qz=qz, qw=qw, closed=w.closed
+            )
+            if w.opening_m is not None:
+                waypoint.opening_m = w.opening_m
+    if plan.goal_xy is not None:
+        message.goal_in_world.x, message.goal_in_world.y = (float(c) for c in plan.goal_xy[:2])
+    end = plan.working_end
+    if end is not None:
+        placed = message.working_end
+        placed.gripper = end.gripper
+        placed.x, placed.y, placed.z = end.point_in_world
+        placed.heading_x, placed.heading_y = end.heading_xy
+        placed.tip_ahead_m = end.tip_ahead_m
+    return message

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from recorder.log import topics
 from recorder.log.header import EpisodeHeader
+from recorder.log.platform_info import platform_info
 from recorder.log.writer import EpisodeWriter
 
 if TYPE_CHECKING:
@@ -57,6 +58,7 @@ def episode_header(config: RecordConfig, index: int) -> EpisodeHeader:
         images=config.images,
         camera=Camera.overhead(),
         simulator=f"pybullet {version('pybullet')}",
+        platform=platform_info(),
         episode_settings=asdict(config.settings),
         rope_params=asdict(RopeParams()),
         gripper_params=asdict(GripperParams()),

@@ -28,6 +28,7 @@ METADATA_KEYS = (
     "software_version",
     "schema_version",
     "simulator",
+    "platform",  # Python, CPU, numpy/scipy/open3d/pybullet, SIMD and BLAS, as JSON
     "images",
     "episode_settings",  # EpisodeSettings as JSON
     "rope_params",  # RopeParams as JSON
@@ -36,7 +37,8 @@ METADATA_KEYS = (
     "camera_intrinsics",  # CameraIntrinsics as JSON, with K (3x3) and P (3x4) row-major
     "camera_pose",  # world -> camera: position and xyzw orientation, as JSON
 )
-# Keys that differ from episode to episode of one recording; `--resume` compares the rest.
+# Keys that differ from episode to episode of one recording; `--resume` compares the rest,
+# `platform` too: a recording completed on another platform would not be reproducible.
 PER_EPISODE_KEYS = frozenset({"seed", "index"})
 
 
@@ -51,6 +53,7 @@ class Topic:
 
 EPISODE_INFO = Topic("/episode", "knotlog.EpisodeInfo", "once, at the episode's end", "-")
 STEP_RESULT = Topic("/step/result", "knotlog.StepResult", "once per step, at its end", "-")
+STEP_PLAN = Topic("/step/plan", "knotlog.StepPlan", "once per step, at its start", WORLD_FRAME)
 SCENE_POINTS = Topic(
     "/camera/points", "foxglove.PointCloud", "once per step, at its start", WORLD_FRAME
 )
@@ -85,6 +88,7 @@ CAMERA_DEPTH = Topic(
 TOPICS: tuple[Topic, ...] = (
     EPISODE_INFO,
     STEP_RESULT,
+    STEP_PLAN,
     SCENE_POINTS,
     CAMERA_CALIBRATION,
     CAMERA_TRANSFORM,

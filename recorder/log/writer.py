@@ -187,6 +187,17 @@ def _step_messages(
         record.scene_points_in_world, time_ns=start, frame_id=topics.WORLD_FRAME
     )
     yield topics.SCENE_POINTS, cloud, start
+    if record.plan is not None and record.variation is not None:
+        result = record.result
+        plan = messages.step_plan(
+            record.plan,
+            record.variation,
+            episode_seed=result.episode,
+            index=result.step,
+            primitive=result.attempted,
+            time_ns=start,
+        )
+        yield topics.STEP_PLAN, plan, start
     if header.images and record.rgb is not None and record.depth_m is not None:
         yield topics.CAMERA_COLOR, messages.color_image(record.rgb, time_ns=start), start
         yield topics.CAMERA_DEPTH, messages.depth_image(record.depth_m, time_ns=start), start

@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from recorder.executor import StepTrace
 from recorder.geometry import Pose
+from recorder.memory import EndPlacement, Memory
 
 if TYPE_CHECKING:
     from recorder.perception import RopeEstimate
@@ -61,11 +62,13 @@ class Variation:
 
 @dataclass(frozen=True)
 class Plan:
-    """A step's trajectories, and where the planner means the moved rope point to end up
-    (the post-condition checks it got there)."""
+    """A step's trajectories, where the planner means the moved rope point to end up (the
+    post-condition checks it got there), and where it lays the working end down (what the
+    robot remembers of this step when it succeeds: `recorder.memory`)."""
 
     trajectories: tuple[GripperTrajectory, ...]
     goal_xy: NDArray[np.float64] | None = None
+    working_end: EndPlacement | None = None
 
 
 @dataclass(frozen=True)
@@ -94,7 +97,10 @@ class Primitive(ABC):
     needs_skeleton: ClassVar[bool] = True
 
     @abstractmethod
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan: ...
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
+        """The step's plan from this picture and what the robot remembers, nothing else."""
 
     @abstractmethod
     def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:

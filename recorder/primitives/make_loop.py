@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recorder.camera import Workspace
+from recorder.memory import Memory
 from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
@@ -35,7 +36,9 @@ class MakeLoop(Primitive):
     grippers = ("left", "right")
     crossings_expected = 0
 
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
         rope = scene.rope
         pin, s0 = rope.point_at(PIN_FRACTION), rope.point_at(START_FRACTION)
         b = rope.point_at(0.985)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from recorder.exceptions import PlanningError
+from recorder.memory import Memory
 from recorder.primitives.base import (
     Motion,
     Outcome,
@@ -31,7 +32,9 @@ class OpenLoop(Primitive):
     grippers = ("right",)
     crossings_expected = 1
 
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
         loop = first_loop(scene.rope.skeleton_in_world, scene.topology)
         if loop is None:
             raise PlanningError(self.name, "no loop in view")

@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from recorder.exceptions import PlanningError
+from recorder.memory import Memory
 from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
@@ -24,6 +25,7 @@ from recorder.primitives.loop_geometry import first_loop
 from recorder.primitives.tucked_end import (
     END_APERTURE_M,
     grasp_inside,
+    grasp_remembered,
     grasp_untraced,
     working_end_grasp,
 )
@@ -37,7 +39,9 @@ class PassThrough(Primitive):
     grippers = ("right",)
     crossings_expected = 2
 
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
         rope = scene.rope
         # The skeleton often misses the tucked rope's crossing; the footprint shows the loop.
         loop = first_loop(rope.skeleton_in_world, scene.topology) or footprint_loop(
@@ -45,10 +49,13 @@ class PassThrough(Primitive):
         )
         if loop is None:
             raise PlanningError(self.name, "no loop in view")
-        # Grasp the end alone: inside the loop, else where the skeleton did not trace it,
-        # else just behind the skeleton's (or the footprint's) working end.
+        # Grasp the end alone: where the robot laid it (when the last step did), else
+        # inside the loop, else where the skeleton did not trace it, else just behind the
+        # skeleton's (or the footprint's) working end.
+        remembered = memory.working_end
         b, tangent = (
-            grasp_inside(loop.points, scene.points_in_world, rope.ends_in_world[0])
+            (remembered and grasp_remembered(remembered, scene.points_in_world))
+            or grasp_inside(loop.points, scene.points_in_world, rope.ends_in_world[0])
             or grasp_untraced(rope, scene.points_in_world)
             or working_end_grasp(rope, scene.points_in_world)
         )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from recorder.memory import Memory
 from recorder.primitives.base import (
     Motion,
     Outcome,
@@ -28,7 +29,9 @@ class Straighten(Primitive):
     grippers = ("right",)
     crossings_expected = 0
 
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
         rope = scene.rope
         a, b = rope.point_at(0.0), rope.point_at(0.985)
         reach = REACH * rope.length_m

@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from recorder.exceptions import PlanningError
+from recorder.memory import Memory
 from recorder.perception import components
 from recorder.primitives.base import (
     Motion,
@@ -46,7 +47,9 @@ class Tighten(Primitive):
     crossings_expected = 3
     needs_skeleton = False  # it holds the footprint's tips
 
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
         # The tails are found in the footprint, not at the skeleton's ends: a skeleton read
         # only partly through the knot can end inside it, where no tail is.
         pts = np.asarray(scene.points_in_world, dtype=np.float64)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from recorder.exceptions import PlanningError
+from recorder.memory import EndPlacement, Memory
 from recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
@@ -32,6 +33,8 @@ LIFT_M = 0.06
 # The left jaws open only this wide on the near side: at the full 5 cm they often closed on
 # a second strand too, and the held loop was dragged with the end.
 NEAR_SIDE_APERTURE_M = 0.035
+END_FRACTION = 0.985  # where the end is held: its tip lies this much of the rope ahead
+TIP_AHEAD_M = (1.0 - END_FRACTION) * 0.8  # of the 0.8 m rope
 
 
 class TuckUnder(Primitive):
@@ -39,7 +42,9 @@ class TuckUnder(Primitive):
     grippers = ("left", "right")
     crossings_expected = 1
 
-    def plan(self, scene: Scene, variation: Variation, rng: np.random.Generator) -> Plan:
+    def plan(
+        self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
+    ) -> Plan:
         rope = scene.rope
         loop = first_loop(rope.skeleton_in_world, scene.topology)
         if loop is None:
@@ -55,12 +60,14 @@ class TuckUnder(Primitive):
 
         # Right: swing the end out wide, back towards the crossing, then bring it in
         # radially, so the tail stays clear of the sweep and its last stretch points at q.
-        b = rope.point_at(0.985)
+        b = rope.point_at(END_FRACTION)
         right = Motion("right", variation, rng)
-        right.grasp_at(b, across(rope.tangent_at(0.985)))
+        right.grasp_at(b, across(rope.tangent_at(END_FRACTION)))
         right.move(xyz(b[:2], 0.03), 0.3, jitter=False)
         right.move(xyz(q[:2] + SWING_M * out - 0.04 * along, 0.03), 0.8)
+        approach = right.position
         right.move(xyz(q[:2] + END_OUT_M * out + offset, GRASP_HEIGHT_M), 0.5)
+        laid = right.position
         right.release()
 
         # Left: then lift the near side, carry it out over the end and lay it down beyond.
@@ -71,7 +78,8 @@ class TuckUnder(Primitive):
         left.move(xyz(q[:2] + SWEEP_M * out, 0.008), 0.3, jitter=False)
         left.release()
         end = left.time_s
-        return Plan((left.go_home(), right.wait_until(end).go_home()))
+        placement = EndPlacement.laid("right", laid, laid - approach, TIP_AHEAD_M)
+        return Plan((left.go_home(), right.wait_until(end).go_home()), working_end=placement)
 
     def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
         if after.topology.sequence != "uoou":

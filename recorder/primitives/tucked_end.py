@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from recorder.perception import components
 
 if TYPE_CHECKING:
+    from recorder.memory import EndPlacement
     from recorder.perception import RopeEstimate
 
 Grasp = tuple[NDArray[np.float64], NDArray[np.float64]]  # a point, and the rope's direction
@@ -155,3 +156,42 @@ def _inside(xy: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np
             b[None, :, 1] - a[None, :, 1]
         )
     return np.asarray(np.sum(straddles & (x < x_cross), axis=1) % 2 == 1)
+
+
+SNAP_REACH_M = 0.025  # the tip is looked for this far around where it was laid
+SNAP_BAND_M = 0.007  # and this close to the line it was laid along
+REMEMBERED_BACK_M = 0.006  # grasp this far behind the snapped tip: the last link alone
+
+
+def grasp_remembered(placement: EndPlacement, points: NDArray[np.float32]) -> Grasp | None:
+    """Where to grasp the working end that the robot itself laid down: its tip snapped to
+    the cloud (the footprint farthest along the heading it was laid with, near the line it
+    was laid along), and just behind it, jaws across that heading; None if the cloud shows
+    no rope there.
+
+    Read off the cloud alone, a tucked end lying within 2 cm of the strand it was tucked
+    under looks like part of that strand; the robot knows better, since it put it there."""
+    flat = _flat(points)
+    heading = np.asarray(placement.heading_xy, dtype=np.float64)
+    laid = np.asarray(placement.point_in_world[:2], dtype=np.float64)
+    if len(flat) == 0:
+        return None
+    rel = flat - laid
+    along = rel @ heading
+    across = rel @ np.array([-heading[1], heading[0]])
+    near = (np.abs(across) <= SNAP_BAND_M) & (along >= -SNAP_REACH_M)
+    near &= along <= placement.tip_ahead_m + SNAP_REACH_M
+    if not np.any(near):
+        return None
+    # The tip: the farthest footprint along the heading that is connected to the rope
+    # where it was laid (so a strand lying farther ahead is not taken for it).
+    candidates = flat[near]
+    labels = components(candidates, INSIDE_LINK_M)
+    start = int(np.argmin(np.linalg.norm(candidates - laid, axis=1)))
+    piece = candidates[labels == labels[start]]
+    tip = piece[int(np.argmax((piece - laid) @ heading))]
+    grasp = np.zeros(3)
+    grasp[:2] = tip - REMEMBERED_BACK_M * heading
+    direction = np.zeros(3)
+    direction[:2] = heading
+    return grasp, direction
