@@ -1,9 +1,11 @@
 """Where a simulated step's time goes: `python -m bench.simulation [--steps N]`.
 
 Runs the default episodes until they hold N steps, timing physics, rendering, point-cloud
-processing and planning (rope estimation) by wrapping the functions `recorder.episode`
-calls; then times raw pybullet stepping of the same world, and prints both side by side.
-Times are exclusive: a timed call made inside another timed call counts only once.
+processing, perception (rope estimation) and the policy's own work (its memory, choosing
+the primitive, planning) by wrapping the functions `recorder.episode` calls; then times
+raw pybullet stepping of the same world, and prints both side by side. Times are
+exclusive: a timed call made inside another timed call counts only once. Writes
+bench/results/simulation.json (`bench.results`).
 """
 
 from __future__ import annotations
@@ -30,14 +32,22 @@ ROPE_HALF_EXTENT_M = (0.45, 0.33)  # as recorder.episode draws its ropes
 TIMED_FUNCTIONS = (
     ("rendering", "recorder.camera", "render"),
     ("point cloud", "recorder.camera", "scene_cloud"),
-    ("planning", "recorder.perception", "estimate_rope"),
+    ("perception", "recorder.perception", "estimate_rope"),
 )
-BUCKETS = ("physics", *(bucket for bucket, _, _ in TIMED_FUNCTIONS))
+# (bucket, class path, methods): the policy's memory, choice and planning, less perception.
+TIMED_METHODS = (("policy", "recorder.policy", "ScriptedPolicy", ("act", "learn")),)
+BUCKETS = (
+    "physics",
+    *(bucket for bucket, _, _ in TIMED_FUNCTIONS),
+    *(bucket for bucket, *_ in TIMED_METHODS),
+)
 TIMED_NAMES = {
     "physics": "World.step",
     **{bucket: name for bucket, _, name in TIMED_FUNCTIONS},
+    "policy": "ScriptedPolicy.act/learn: memory, choice, planning",
     "other": "the rest",
 }
+POLICY_TARGET = 0.05  # perception and the policy's memory and planning, of a step's time
 
 
 class Timers:
@@ -92,6 +102,12 @@ def instrumented(timers: Timers) -> Iterator[None]:
     undo.append((World, "coast", original_coast))
     World.step = step  # type: ignore[method-assign]
     World.coast = coast  # type: ignore[method-assign]
+    for bucket, module_name, class_name, methods in TIMED_METHODS:
+        owner = getattr(importlib.import_module(module_name), class_name)
+        for method in methods:
+            original = getattr(owner, method)
+            undo.append((owner, method, original))
+            setattr(owner, method, timers.wrap(bucket, original))
     for bucket, module_name, name in TIMED_FUNCTIONS:
         original = getattr(importlib.import_module(module_name), name)
         wrapped = timers.wrap(bucket, original)
@@ -170,8 +186,57 @@ def report(steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim
             f"{seconds:.2f} s ({seconds / wall_s:.0%})",
             ratio,
         )
+    mind = timers.seconds["perception"] + timers.seconds["policy"]
+    table.add_row(
+        f"perception + policy, of a step (target <= {POLICY_TARGET:.0%})",
+        f"{mind / wall_s:.1%} ({mind / max(steps, 1) * 1e3:.0f} ms a step)",
+        "",
+    )
     table.caption = "time ratios: against raw physics stepping the same simulated time"
     return table
+
+
+def result_rows(
+    steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim_s: float
+) -> list[dict[str, object]]:
+    """The table's figures, machine-readable."""
+    other_s = wall_s - sum(timers.seconds.values())
+    rows: list[dict[str, object]] = [
+        {"quantity": "steps", "value": steps, "unit": "steps"},
+        {"quantity": "wall time", "value": wall_s, "unit": "s"},
+        {"quantity": "steps per second", "value": steps / wall_s, "unit": "1/s"},
+        {"quantity": "raw physics ticks per second", "value": RAW_TICKS / raw_wall_s},
+        {
+            "quantity": "episode sim s per wall s, against raw physics",
+            "value": timers.simulated_ns * 1e-9 / wall_s / (raw_sim_s / raw_wall_s),
+            "unit": "ratio",
+        },
+        {
+            "quantity": "ticks coasted",
+            "value": timers.coasted_ticks / max(timers.ticks + timers.coasted_ticks, 1),
+            "unit": "share",
+        },
+    ]
+    for bucket, seconds in [*timers.seconds.items(), ("other", other_s)]:
+        rows.append(
+            {
+                "quantity": f"time share: {bucket}",
+                "what": TIMED_NAMES[bucket],
+                "value": seconds / wall_s,
+                "unit": "share",
+            }
+        )
+    mind = timers.seconds["perception"] + timers.seconds["policy"]
+    rows.append(
+        {
+            "quantity": "perception + policy, share of a step",
+            "value": mind / wall_s,
+            "unit": "share",
+            "target": f"<= {POLICY_TARGET}",
+            "met": mind / wall_s <= POLICY_TARGET,
+        }
+    )
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -193,6 +258,13 @@ def main(argv: list[str] | None = None) -> int:
     if steps:
         projected = PROJECTED_STEPS * wall_s / steps
         console.print(f"{PROJECTED_STEPS} steps would take {projected:.0f} s")
+    from bench import results
+
+    rows = result_rows(steps, wall_s, timers, raw_wall_s, raw_sim_s)
+    written = results.write(
+        "simulation", rows, command=f"python -m bench.simulation --steps {args.steps}"
+    )
+    console.print(f"results: {written}")
     return 0
 
 

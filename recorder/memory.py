@@ -7,11 +7,15 @@ The rule: planners see the camera's cloud of this step and this `Memory`, nothin
   end nearer world -x, then followed from picture to picture) and how long the rope
   looked in that first picture, when it lay untangled;
 - where its gripper last laid the working end down (`EndPlacement`: the commanded tool
-  point at release, the end's heading then, and which step did it).
+  point at release, the end's heading then, and which step did it);
+- the loop's far side as it saw it when it planned that step (the far side is the part of
+  the loop the step did not touch, and the next picture, of a tucked rope, often misreads
+  which part of the footprint is the loop).
 
-A placement is forgotten when the step that made it failed (the label says the rope is
-not where the plan meant it to be), when any later step runs (it moved the rope), and
-when the next picture contradicts it (no rope in the cloud near where the end was laid).
+What a step left behind is forgotten when the step failed (the label says the rope is not
+where the plan meant it to be), when any later step runs (it moved the rope), and when the
+next picture contradicts it (no rope in the cloud near where the end was laid, or along
+most of the remembered far side).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from numpy.typing import NDArray
 # The end is laid down with the tool point this close above the table: a cloud with no
 # rope point this close (in the table plane) to the release point does not show it there.
 PLACEMENT_SEEN_M = 0.015
+FAR_SIDE_SEEN_M = 0.015  # half the remembered far side must have rope this close
 
 
 @dataclass(frozen=True)
@@ -63,7 +68,8 @@ class Memory:
     standing_end_xy: tuple[float, float] | None = None
     rope_length_m: float | None = None  # as first seen
     working_end: EndPlacement | None = None
-    working_end_step: int | None = None  # the step that laid it
+    far_side_xy: tuple[tuple[float, float], ...] | None = None  # polyline, world x, y
+    left_by_step: int | None = None  # the step that laid the end or saw the far side
 
     def seen(self, standing_end_xy: NDArray[np.float64], rope_length_m: float) -> Memory:
         """After a picture: the standing end as now seen (the length only the first time)."""
@@ -74,19 +80,46 @@ class Memory:
         )
 
     def check_against(self, points_in_world: NDArray[np.floating]) -> Memory:
-        """Forget the working end's placement if the cloud shows no rope where it was laid."""
-        if self.working_end is None:
-            return self
-        cloud = np.asarray(points_in_world, dtype=np.float64).reshape(-1, 3)
-        laid = np.asarray(self.working_end.point_in_world[:2])
-        if len(cloud) and float(np.min(np.linalg.norm(cloud[:, :2] - laid, axis=1))) <= (
+        """Forget what the picture contradicts: the end's placement when the cloud shows no
+        rope where it was laid, the far side when it shows none along most of it."""
+        cloud = np.asarray(points_in_world, dtype=np.float64).reshape(-1, 3)[:, :2]
+        end, far = self.working_end, self.far_side_xy
+        if end is not None and _distances(cloud, np.asarray([end.point_in_world[:2]]))[0] > (
             PLACEMENT_SEEN_M
         ):
+            end = None
+        if far is not None and float(np.median(_distances(cloud, np.asarray(far)))) > (
+            FAR_SIDE_SEEN_M
+        ):
+            far = None
+        if end is self.working_end and far is self.far_side_xy:
             return self
-        return replace(self, working_end=None, working_end_step=None)
+        left = self.left_by_step if end is not None or far is not None else None
+        return replace(self, working_end=end, far_side_xy=far, left_by_step=left)
 
-    def after_step(self, step: int, placement: EndPlacement | None, success: bool) -> Memory:
-        """After a step ran and was judged: keep the end's new placement if it succeeded;
-        any earlier placement is forgotten either way (the step moved the rope)."""
-        keep = placement if success else None
-        return replace(self, working_end=keep, working_end_step=step if keep else None)
+    def after_step(
+        self,
+        step: int,
+        success: bool,
+        *,
+        working_end: EndPlacement | None = None,
+        far_side_xy: NDArray[np.float64] | None = None,
+    ) -> Memory:
+        """After a step ran and was judged: keep what it left behind (where it laid the
+        end, the far side it saw) if it succeeded; what earlier steps left is forgotten
+        either way (this step moved the rope)."""
+        if not success or (working_end is None and far_side_xy is None):
+            return replace(self, working_end=None, far_side_xy=None, left_by_step=None)
+        far = None
+        if far_side_xy is not None:
+            far = tuple((float(x), float(y)) for x, y in np.asarray(far_side_xy)[:, :2])
+        return replace(self, working_end=working_end, far_side_xy=far, left_by_step=step)
+
+
+def _distances(cloud: NDArray[np.float64], points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per point, the distance to the nearest cloud point in the table plane (inf: none)."""
+    if len(cloud) == 0:
+        return np.full(len(points), np.inf)
+    return np.asarray(
+        np.min(np.linalg.norm(cloud[None, :, :] - points[:, None, :2], axis=2), axis=1)
+    )

@@ -176,7 +176,10 @@ class ScriptedPolicy:
         return Action(step, primitive, variation, scene, plan)
 
     def learn(self, action: Action, success: bool) -> None:
-        self.memory = self.memory.after_step(action.step, action.plan.working_end, success)
+        plan = action.plan
+        self.memory = self.memory.after_step(
+            action.step, success, working_end=plan.working_end, far_side_xy=plan.far_side_xy
+        )
         self.last_failed = not success
         if success:
             self.progress += 1

@@ -63,7 +63,12 @@ def replanned(path: Path) -> list[tuple[bytes, bytes, Memory]]:
             time_ns=result.start_time_ns,
         )
         out.append((logged, rebuilt.SerializeToString(deterministic=True), carried))
-        memory = memory.after_step(result.index, plan.working_end, result.label != "failure")
+        memory = memory.after_step(
+            result.index,
+            result.label != "failure",
+            working_end=plan.working_end,
+            far_side_xy=plan.far_side_xy,
+        )
     return out
 
 
@@ -109,15 +114,15 @@ def placement(x: float = 0.0, y: float = 0.0) -> EndPlacement:
 
 def test_a_placement_is_remembered_only_after_the_step_that_made_it_succeeded() -> None:
     memory = Memory()
-    assert memory.after_step(3, placement(), success=False).working_end is None
-    kept = memory.after_step(3, placement(), success=True)
-    assert kept.working_end == placement() and kept.working_end_step == 3
+    assert memory.after_step(3, False, working_end=placement()).working_end is None
+    kept = memory.after_step(3, True, working_end=placement())
+    assert kept.working_end == placement() and kept.left_by_step == 3
     # Any later step moved the rope: what it laid is all that is remembered.
-    assert kept.after_step(4, None, success=True).working_end is None
+    assert kept.after_step(4, True).working_end is None
 
 
 def test_a_placement_is_forgotten_when_the_cloud_shows_no_rope_where_it_was_laid() -> None:
-    memory = Memory().after_step(0, placement(0.1, 0.2), success=True)
+    memory = Memory().after_step(0, True, working_end=placement(0.1, 0.2))
     rope_there = np.array([[0.105, 0.2, 0.008], [0.3, 0.3, 0.008]], dtype=np.float32)
     rope_elsewhere = np.array([[0.3, 0.3, 0.008]], dtype=np.float32)
     assert memory.check_against(rope_there).working_end is not None
@@ -129,3 +134,14 @@ def test_the_standing_end_and_first_length_are_kept_from_picture_to_picture() ->
     first = Memory().seen(np.array([0.1, 0.2]), 0.8)
     later = first.seen(np.array([0.12, 0.21]), 0.5)
     assert later.standing_end_xy == (0.12, 0.21) and later.rope_length_m == 0.8
+
+
+def test_the_far_side_is_forgotten_when_the_cloud_shows_no_rope_along_most_of_it() -> None:
+    far = np.column_stack([np.linspace(0.0, 0.1, 11), np.zeros(11)])
+    memory = Memory().after_step(2, True, far_side_xy=far)
+    assert memory.far_side_xy is not None and len(memory.far_side_xy) == 11
+    along = np.column_stack([far + [0.0, 0.004], np.full(11, 0.008)]).astype(np.float32)
+    moved = along + np.float32([0.0, 0.05, 0.0])
+    assert memory.check_against(along).far_side_xy == memory.far_side_xy
+    assert memory.check_against(moved).far_side_xy is None
+    assert memory.after_step(3, True).far_side_xy is None  # the next step moved the rope

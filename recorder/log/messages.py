@@ -228,6 +228,9 @@ def step_plan(
                 waypoint.opening_m = w.opening_m
     if plan.goal_xy is not None:
         message.goal_in_world.x, message.goal_in_world.y = (float(c) for c in plan.goal_xy[:2])
+    if plan.far_side_xy is not None:
+        for x, y in np.asarray(plan.far_side_xy)[:, :2]:
+            message.far_side_in_world.add(x=float(x), y=float(y))
     end = plan.working_end
     if end is not None:
         placed = message.working_end

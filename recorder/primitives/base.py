@@ -63,12 +63,14 @@ class Variation:
 @dataclass(frozen=True)
 class Plan:
     """A step's trajectories, where the planner means the moved rope point to end up (the
-    post-condition checks it got there), and where it lays the working end down (what the
-    robot remembers of this step when it succeeds: `recorder.memory`)."""
+    post-condition checks it got there), and what the robot remembers of this step when it
+    succeeds (`recorder.memory`): where it lays the working end down, and the loop's far
+    side as it saw it."""
 
     trajectories: tuple[GripperTrajectory, ...]
     goal_xy: NDArray[np.float64] | None = None
     working_end: EndPlacement | None = None
+    far_side_xy: NDArray[np.float64] | None = None  # the loop's far side as seen (x, y)
 
 
 @dataclass(frozen=True)

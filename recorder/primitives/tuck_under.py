@@ -33,6 +33,9 @@ LIFT_M = 0.06
 # The left jaws open only this wide on the near side: at the full 5 cm they often closed on
 # a second strand too, and the held loop was dragged with the end.
 NEAR_SIDE_APERTURE_M = 0.035
+# The loop's far side, which the tuck leaves where it is: pass_through carries the end
+# over it (a fraction range of the loop from its crossing).
+FAR_SIDE = (0.5, 0.92)
 END_FRACTION = 0.985  # where the end is held: its tip lies this much of the rope ahead
 TIP_AHEAD_M = (1.0 - END_FRACTION) * 0.8  # of the 0.8 m rope
 
@@ -79,7 +82,13 @@ class TuckUnder(Primitive):
         left.release()
         end = left.time_s
         placement = EndPlacement.laid("right", laid, laid - approach, TIP_AHEAD_M)
-        return Plan((left.go_home(), right.wait_until(end).go_home()), working_end=placement)
+        n = len(loop.points)
+        far_side = loop.points[round(FAR_SIDE[0] * (n - 1)) : round(FAR_SIDE[1] * (n - 1)) + 1]
+        return Plan(
+            (left.go_home(), right.wait_until(end).go_home()),
+            working_end=placement,
+            far_side_xy=np.asarray(far_side[:, :2], dtype=np.float64),
+        )
 
     def post_condition(self, before: RopeState, after: RopeState, plan: Plan) -> Outcome:
         if after.topology.sequence != "uoou":

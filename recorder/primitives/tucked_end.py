@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from recorder.perception import components
 
@@ -160,7 +161,12 @@ def _inside(xy: NDArray[np.float64], polygon: NDArray[np.float64]) -> NDArray[np
 
 SNAP_REACH_M = 0.025  # the tip is looked for this far around where it was laid
 SNAP_BAND_M = 0.007  # and this close to the line it was laid along
-REMEMBERED_BACK_M = 0.006  # grasp this far behind the snapped tip: the last link alone
+# The jaws hold the link centres within 1.3 cm of the tool point along the rope and within
+# half the opening across it. Centred on the tip, they reach the last link's centre (1 cm
+# behind it) and nothing farther back, where the strand the end was tucked under lies;
+# opened 2 cm, nothing more than 1 cm to the side.
+REMEMBERED_BACK_M = 0.0
+REMEMBERED_APERTURE_M = 0.02
 
 
 def grasp_remembered(placement: EndPlacement, points: NDArray[np.float32]) -> Grasp | None:
@@ -171,6 +177,12 @@ def grasp_remembered(placement: EndPlacement, points: NDArray[np.float32]) -> Gr
 
     Read off the cloud alone, a tucked end lying within 2 cm of the strand it was tucked
     under looks like part of that strand; the robot knows better, since it put it there."""
+    # An end the footprint shows near where the tip was laid: the end, and the way it
+    # points now (the last link turns as the jaws open, and the near side drags it).
+    found = rope_ends_near(points, placement.tip_xy)
+    if found:
+        tip, pointing = found[0]
+        return _at_tip(tip, pointing)
     flat = _flat(points)
     heading = np.asarray(placement.heading_xy, dtype=np.float64)
     laid = np.asarray(placement.point_in_world[:2], dtype=np.float64)
@@ -189,9 +201,56 @@ def grasp_remembered(placement: EndPlacement, points: NDArray[np.float32]) -> Gr
     labels = components(candidates, INSIDE_LINK_M)
     start = int(np.argmin(np.linalg.norm(candidates - laid, axis=1)))
     piece = candidates[labels == labels[start]]
-    tip = piece[int(np.argmax((piece - laid) @ heading))]
+    return _at_tip(piece[int(np.argmax((piece - laid) @ heading))], heading)
+
+
+def _at_tip(tip: NDArray[np.float64], pointing: NDArray[np.float64]) -> Grasp:
     grasp = np.zeros(3)
-    grasp[:2] = tip - REMEMBERED_BACK_M * heading
+    grasp[:2] = tip - REMEMBERED_BACK_M * pointing
     direction = np.zeros(3)
-    direction[:2] = heading
+    direction[:2] = pointing
     return grasp, direction
+
+
+END_REACH_M = 0.012  # a rope's end, in the footprint: within this of it lie few points
+END_SPARSE = 0.7  # (at most this share of what a point in mid-strand sees)
+END_ONE_SIDED = 0.25  # and their centroid behind it (at least this share of END_REACH_M)
+END_CELL_M = 0.002  # the footprint is looked at on this grid
+END_SEARCH_M = 0.04  # the end is looked for this far from where it was laid
+
+
+def rope_ends_near(
+    points: NDArray[np.float32], near_xy: NDArray[np.float64], reach_m: float = END_SEARCH_M
+) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """Rope ends the footprint shows within `reach_m` of `near_xy`, nearest first: each
+    its tip and the direction the rope runs out of it (from the rope behind the tip)."""
+    cloud = np.asarray(points, dtype=np.float64)
+    flat = np.unique(np.round(cloud[:, :2] / END_CELL_M) * END_CELL_M, axis=0)
+    if len(flat) < 10:
+        return []
+    tree = cKDTree(flat)
+    around = np.flatnonzero(np.linalg.norm(flat - near_xy, axis=1) <= reach_m + END_REACH_M)
+    if len(around) == 0:
+        return []
+    # What a point in mid-strand sees: the median over the whole footprint.
+    typical = float(np.median(tree.query_ball_point(flat, END_REACH_M, return_length=True)))
+    neighbours = tree.query_ball_point(flat[around], END_REACH_M)
+    count = np.array([len(n) for n in neighbours])
+    centroid = np.array([flat[n].mean(axis=0) for n in neighbours])
+    behind = np.linalg.norm(centroid - flat[around], axis=1)
+    tip_like = (count <= END_SPARSE * typical) & (behind >= END_ONE_SIDED * END_REACH_M)
+    tip_like &= np.linalg.norm(flat[around] - near_xy, axis=1) <= reach_m
+    if not np.any(tip_like):
+        return []
+    cand = around[tip_like]
+    groups = components(flat[cand], 2 * END_CELL_M + 1e-9)
+    ends = []
+    for g in np.unique(groups):
+        members = np.flatnonzero(groups == g)
+        # The most one-sided point of the group is the tip itself.
+        best = members[int(np.argmax(behind[tip_like][members]))]
+        tip = flat[cand[best]]
+        direction = tip - centroid[tip_like][best]
+        ends.append((tip, direction / max(float(np.linalg.norm(direction)), 1e-12)))
+    ends.sort(key=lambda e: float(np.linalg.norm(e[0] - near_xy)))
+    return ends

@@ -25,7 +25,7 @@ _sym_db = _symbol_database.Default()
 from google.protobuf import timestamp_pb2 as google_dot_protobuf_dot_timestamp__pb2
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17knotlog/step_plan.proto\x12\x07knotlog\x1a\x1fgoogle/protobuf/timestamp.proto\"\x94\x02\n\x08StepPlan\x12-\n\ttimestamp\x18\x01 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x14\n\x0c\x65pisode_seed\x18\x02 \x01(\x04\x12\r\n\x05index\x18\x03 \x01(\r\x12\x11\n\tprimitive\x18\x04 \x01(\t\x12%\n\tvariation\x18\x05 \x01(\x0b\x32\x12.knotlog.Variation\x12&\n\x08grippers\x18\x06 \x03(\x0b\x32\x14.knotlog.GripperPlan\x12&\n\rgoal_in_world\x18\x07 \x01(\x0b\x32\x0f.knotlog.Point2\x12*\n\x0bworking_end\x18\x08 \x01(\x0b\x32\x15.knotlog.EndPlacement\"\xb2\x01\n\tVariation\x12\x18\n\x10grasp_offset_x_m\x18\x01 \x01(\x01\x12\x18\n\x10grasp_offset_y_m\x18\x02 \x01(\x01\x12\x19\n\x11target_offset_x_m\x18\x03 \x01(\x01\x12\x19\n\x11target_offset_y_m\x18\x04 \x01(\x01\x12\x14\n\x0cheight_scale\x18\x05 \x01(\x01\x12\x13\n\x0bspeed_scale\x18\x06 \x01(\x01\x12\x10\n\x08jitter_m\x18\x07 \x01(\x01\"\x1e\n\x06Point2\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\"D\n\x0bGripperPlan\x12\x0f\n\x07gripper\x18\x01 \x01(\t\x12$\n\twaypoints\x18\x02 \x03(\x0b\x32\x11.knotlog.Waypoint\"\xa1\x01\n\x08Waypoint\x12\x0e\n\x06time_s\x18\x01 \x01(\x01\x12\t\n\x01x\x18\x02 \x01(\x01\x12\t\n\x01y\x18\x03 \x01(\x01\x12\t\n\x01z\x18\x04 \x01(\x01\x12\n\n\x02qx\x18\x05 \x01(\x01\x12\n\n\x02qy\x18\x06 \x01(\x01\x12\n\n\x02qz\x18\x07 \x01(\x01\x12\n\n\x02qw\x18\x08 \x01(\x01\x12\x0e\n\x06\x63losed\x18\t \x01(\x08\x12\x16\n\topening_m\x18\n \x01(\x01H\x00\x88\x01\x01\x42\x0c\n\n_opening_m\"{\n\x0c\x45ndPlacement\x12\x0f\n\x07gripper\x18\x01 \x01(\t\x12\t\n\x01x\x18\x02 \x01(\x01\x12\t\n\x01y\x18\x03 \x01(\x01\x12\t\n\x01z\x18\x04 \x01(\x01\x12\x11\n\theading_x\x18\x05 \x01(\x01\x12\x11\n\theading_y\x18\x06 \x01(\x01\x12\x13\n\x0btip_ahead_m\x18\x07 \x01(\x01\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x17knotlog/step_plan.proto\x12\x07knotlog\x1a\x1fgoogle/protobuf/timestamp.proto\"\xc0\x02\n\x08StepPlan\x12-\n\ttimestamp\x18\x01 \x01(\x0b\x32\x1a.google.protobuf.Timestamp\x12\x14\n\x0c\x65pisode_seed\x18\x02 \x01(\x04\x12\r\n\x05index\x18\x03 \x01(\r\x12\x11\n\tprimitive\x18\x04 \x01(\t\x12%\n\tvariation\x18\x05 \x01(\x0b\x32\x12.knotlog.Variation\x12&\n\x08grippers\x18\x06 \x03(\x0b\x32\x14.knotlog.GripperPlan\x12&\n\rgoal_in_world\x18\x07 \x01(\x0b\x32\x0f.knotlog.Point2\x12*\n\x0bworking_end\x18\x08 \x01(\x0b\x32\x15.knotlog.EndPlacement\x12*\n\x11\x66\x61r_side_in_world\x18\t \x03(\x0b\x32\x0f.knotlog.Point2\"\xb2\x01\n\tVariation\x12\x18\n\x10grasp_offset_x_m\x18\x01 \x01(\x01\x12\x18\n\x10grasp_offset_y_m\x18\x02 \x01(\x01\x12\x19\n\x11target_offset_x_m\x18\x03 \x01(\x01\x12\x19\n\x11target_offset_y_m\x18\x04 \x01(\x01\x12\x14\n\x0cheight_scale\x18\x05 \x01(\x01\x12\x13\n\x0bspeed_scale\x18\x06 \x01(\x01\x12\x10\n\x08jitter_m\x18\x07 \x01(\x01\"\x1e\n\x06Point2\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\"D\n\x0bGripperPlan\x12\x0f\n\x07gripper\x18\x01 \x01(\t\x12$\n\twaypoints\x18\x02 \x03(\x0b\x32\x11.knotlog.Waypoint\"\xa1\x01\n\x08Waypoint\x12\x0e\n\x06time_s\x18\x01 \x01(\x01\x12\t\n\x01x\x18\x02 \x01(\x01\x12\t\n\x01y\x18\x03 \x01(\x01\x12\t\n\x01z\x18\x04 \x01(\x01\x12\n\n\x02qx\x18\x05 \x01(\x01\x12\n\n\x02qy\x18\x06 \x01(\x01\x12\n\n\x02qz\x18\x07 \x01(\x01\x12\n\n\x02qw\x18\x08 \x01(\x01\x12\x0e\n\x06\x63losed\x18\t \x01(\x08\x12\x16\n\topening_m\x18\n \x01(\x01H\x00\x88\x01\x01\x42\x0c\n\n_opening_m\"{\n\x0c\x45ndPlacement\x12\x0f\n\x07gripper\x18\x01 \x01(\t\x12\t\n\x01x\x18\x02 \x01(\x01\x12\t\n\x01y\x18\x03 \x01(\x01\x12\t\n\x01z\x18\x04 \x01(\x01\x12\x11\n\theading_x\x18\x05 \x01(\x01\x12\x11\n\theading_y\x18\x06 \x01(\x01\x12\x13\n\x0btip_ahead_m\x18\x07 \x01(\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -33,15 +33,15 @@ _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'knotlog.step_plan_pb2', _gl
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
   _globals['_STEPPLAN']._serialized_start=70
-  _globals['_STEPPLAN']._serialized_end=346
-  _globals['_VARIATION']._serialized_start=349
-  _globals['_VARIATION']._serialized_end=527
-  _globals['_POINT2']._serialized_start=529
-  _globals['_POINT2']._serialized_end=559
-  _globals['_GRIPPERPLAN']._serialized_start=561
-  _globals['_GRIPPERPLAN']._serialized_end=629
-  _globals['_WAYPOINT']._serialized_start=632
-  _globals['_WAYPOINT']._serialized_end=793
-  _globals['_ENDPLACEMENT']._serialized_start=795
-  _globals['_ENDPLACEMENT']._serialized_end=918
+  _globals['_STEPPLAN']._serialized_end=390
+  _globals['_VARIATION']._serialized_start=393
+  _globals['_VARIATION']._serialized_end=571
+  _globals['_POINT2']._serialized_start=573
+  _globals['_POINT2']._serialized_end=603
+  _globals['_GRIPPERPLAN']._serialized_start=605
+  _globals['_GRIPPERPLAN']._serialized_end=673
+  _globals['_WAYPOINT']._serialized_start=676
+  _globals['_WAYPOINT']._serialized_end=837
+  _globals['_ENDPLACEMENT']._serialized_start=839
+  _globals['_ENDPLACEMENT']._serialized_end=962
 # @@protoc_insertion_point(module_scope)

@@ -39,6 +39,7 @@ class StepPlan(_message.Message):
     GRIPPERS_FIELD_NUMBER: _builtins.int
     GOAL_IN_WORLD_FIELD_NUMBER: _builtins.int
     WORKING_END_FIELD_NUMBER: _builtins.int
+    FAR_SIDE_IN_WORLD_FIELD_NUMBER: _builtins.int
     episode_seed: _builtins.int
     """Seed of the episode, and the step's index in it (from 0)."""
     index: _builtins.int
@@ -66,6 +67,12 @@ class StepPlan(_message.Message):
     def working_end(self) -> Global___EndPlacement:
         """Where the plan lays the working end down; unset when it does not."""
 
+    @_builtins.property
+    def far_side_in_world(self) -> _containers.RepeatedCompositeFieldContainer[Global___Point2]:
+        """The loop's far side as the planner saw it (world x, y, in order along the rope), which
+        the robot remembers for the next step; empty when the plan records none.
+        """
+
     def __init__(
         self,
         *,
@@ -77,10 +84,11 @@ class StepPlan(_message.Message):
         grippers: _abc.Iterable[Global___GripperPlan] | None = ...,
         goal_in_world: Global___Point2 | None = ...,
         working_end: Global___EndPlacement | None = ...,
+        far_side_in_world: _abc.Iterable[Global___Point2] | None = ...,
     ) -> None: ...
     _HasFieldArgType: _TypeAlias = _typing.Literal["goal_in_world", b"goal_in_world", "timestamp", b"timestamp", "variation", b"variation", "working_end", b"working_end"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["episode_seed", b"episode_seed", "goal_in_world", b"goal_in_world", "grippers", b"grippers", "index", b"index", "primitive", b"primitive", "timestamp", b"timestamp", "variation", b"variation", "working_end", b"working_end"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["episode_seed", b"episode_seed", "far_side_in_world", b"far_side_in_world", "goal_in_world", b"goal_in_world", "grippers", b"grippers", "index", b"index", "primitive", b"primitive", "timestamp", b"timestamp", "variation", b"variation", "working_end", b"working_end"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
