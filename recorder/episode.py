@@ -6,7 +6,7 @@ process runs it."""
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 
 import numpy as np
 
@@ -21,25 +21,54 @@ def episode_seed(base_seed: int, index: int) -> int:
     return base_seed * EPISODES_PER_BASE_SEED + index
 
 
+MAX_STEPS_REASON = "max_steps"  # the episode ran out of steps (EpisodeSettings.max_steps)
+
+
+class EpisodeRun(Iterator[StepRecord]):
+    """The finished steps of one episode, as they finish; once they are all out,
+    `stop_reason` says why it ended (a `policy.STOP_REASONS` word or "max_steps")."""
+
+    def __init__(self, steps: Generator[StepRecord, None, str]) -> None:
+        self._steps = steps
+        self.stop_reason: str | None = None
+
+    def __iter__(self) -> EpisodeRun:
+        return self
+
+    def __next__(self) -> StepRecord:
+        try:
+            return next(self._steps)
+        except StopIteration as done:
+            self.stop_reason = done.value
+            raise
+
+
 def run_episode(
     seed: int,
     settings: EpisodeSettings,
     *,
     images: bool = False,
     policy: Policy | None = None,
-) -> Iterator[StepRecord]:
-    """Yield each finished step of the episode with this seed, acted by `policy` (by
-    default the scripted one) until it stops or `settings.max_steps` steps ran."""
+) -> EpisodeRun:
+    """Each finished step of the episode with this seed, acted by `policy` (by default
+    the scripted one) until it stops or `settings.max_steps` steps ran."""
     agent: Policy = policy if policy is not None else ScriptedPolicy(seed, settings)
+    return EpisodeRun(_steps(seed, settings, agent, images=images))
+
+
+def _steps(
+    seed: int, settings: EpisodeSettings, agent: Policy, *, images: bool
+) -> Generator[StepRecord, None, str]:
     with Environment(seed, settings) as env:
         for step in range(settings.max_steps):
-            if agent.finished() is not None:
-                return
+            stop = agent.finished()
+            if stop is not None:
+                return stop.reason
             start_ns = env.time_ns
             observation = env.look(images=images)
             action = agent.act(step, observation.points_in_world)
             if isinstance(action, Stop):
-                return
+                return action.reason
             assert agent.memory.standing_end_xy is not None
             env.follow_standing_end(np.asarray(agent.memory.standing_end_xy))
             before = env.rope_state()
@@ -69,6 +98,8 @@ def run_episode(
                 plan=action.plan,
                 variation=action.variation,
             )
+        stop = agent.finished()
+        return stop.reason if stop is not None else MAX_STEPS_REASON
 
 
 def iter_episodes(

@@ -26,6 +26,9 @@ from recorder.trajectory import StepPlan
 MIN_COVERAGE = 0.9  # of the footprint explained by the skeleton, to trust what is seen
 MIN_LENGTH_SEEN = 0.85  # of the rope's first-seen length
 MAX_BLIND_RETRIES = 1  # retries on a rope the camera cannot read (see choose_primitive)
+# Until pass_through has succeeded no knot is tied: a failure that leaves crossings no
+# primitive starts from is undone by straighten.
+LAST_UNKNOTTED = [p.name for p in SEQUENCE].index("pass_through")
 PLAN_STREAM = 1  # the episode seed's stream of variation draws (0: scene, 2: camera)
 
 
@@ -114,7 +117,9 @@ def choose_primitive(
     from. The sequence moves on after a success. After a failure the robot goes back to
     the latest primitive of the sequence (up to the failed one) that starts from the
     crossings it sees: it retries the failed one, starts over from `straighten` when the
-    rope shows no crossing, and gives up when it sees no such state, or when it cannot
+    rope shows no crossing or, before a knot can be tied (up to `pass_through`), when it
+    shows crossings no primitive starts from; it gives up when it sees no such state after
+    that, or when it cannot
     read the rope well enough to trust what it sees (a tangle it only partly traced) and
     the failed primitive needs to (all but `tighten`)."""
     if not last_failed:
@@ -130,6 +135,10 @@ def choose_primitive(
     for index in range(progress - 1, 0, -1):
         if SEQUENCE[index].crossings_expected == perceived.n_crossings:
             return index
+    if progress <= LAST_UNKNOTTED:
+        # No knot is tied before pass_through: drawing the working end out straight undoes
+        # whatever loops a failure left, and the sequence starts over.
+        return 0
     return None
 
 

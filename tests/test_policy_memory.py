@@ -145,3 +145,15 @@ def test_the_far_side_is_forgotten_when_the_cloud_shows_no_rope_along_most_of_it
     assert memory.check_against(along).far_side_xy == memory.far_side_xy
     assert memory.check_against(moved).far_side_xy is None
     assert memory.after_step(3, True).far_side_xy is None  # the next step moved the rope
+
+
+def test_the_episode_info_says_why_the_episode_ended(nominal_episode: Path) -> None:
+    from recorder.episode import MAX_STEPS_REASON
+    from recorder.policy import STOP_REASONS
+
+    with EpisodeReader(nominal_episode) as reader:
+        info = reader.episode_info()
+        results = reader.step_results()
+    assert info is not None and info.end_reason in (*STOP_REASONS, MAX_STEPS_REASON)
+    tied = results[-1].label == "tighten"
+    assert (info.end_reason == "knot_tied") == tied, (info.end_reason, results[-1].label)

@@ -157,7 +157,10 @@ def test_the_episode_policy_goes_on_retries_goes_back_or_gives_up_on_what_it_see
     assert choose_primitive(tuck, True, _curls(1)) == tuck  # retry from its start state
     assert choose_primitive(passing, True, _curls(1)) == tuck  # back to the latest that fits
     assert choose_primitive(passing, True, _curls(0)) == 0  # start over
-    assert choose_primitive(tuck, True, _curls(3)) is None  # no primitive starts from there
+    # Crossings no primitive starts from: laid out again while no knot can be tied yet, ...
+    assert choose_primitive(tuck, True, _curls(3)) == 0
+    assert choose_primitive(passing, True, _curls(4)) == 0
+    assert choose_primitive(tighten, True, _curls(4)) is None  # ... else the robot gives up
     # A rope the camera cannot read is trusted only by a planner that needs no skeleton.
     assert choose_primitive(passing, True, _curls(0), readable=False) is None
     assert choose_primitive(tighten, True, _curls(0), readable=False) == tighten

@@ -123,6 +123,8 @@ def describe(log: EpisodeReader) -> list[str]:
     results = log.step_results()
     failures = sum(r.label == "failure" for r in results)
     knot = "yes" if results and results[-1].overhand else "no"
+    episode = log.episode_info()
+    ended = f", ended: {episode.end_reason}" if episode is not None and episode.end_reason else ""
     duration_ns = log.end_ns - log.start_ns
     lines = [
         str(log.path),
@@ -134,7 +136,7 @@ def describe(log: EpisodeReader) -> list[str]:
         f"({_seconds(log.start_ns)} to {_seconds(log.end_ns)})",
         f"  size      {_size(log.size_bytes)}, {log.chunk_count} chunks, "
         f"{log.message_count:,} messages",
-        f"  steps     {len(results)} ({failures} failed), knot tied: {knot}",
+        f"  steps     {len(results)} ({failures} failed), knot tied: {knot}{ended}",
     ]
     rows: list[tuple[str, ...]] = [("step", "attempted", "label", "reason", "crossings", "time")]
     for r in results:

@@ -82,10 +82,12 @@ def record_episode(
     header = episode_header(config, index)
     writer = EpisodeWriter(episode_path(config, header.seed), header=header, fsync=config.fsync)
     steps = 0
+    run = run_episode(header.seed, config.settings, images=config.images)
     with writer:
-        for record in run_episode(header.seed, config.settings, images=config.images):
+        for record in run:
             writer.write_step(record)  # flushed: at most the next step is lost
             steps += 1
             if on_step is not None:
                 on_step(record.result)
+        writer.end_reason = run.stop_reason or ""
     return EpisodeDone(index, header.seed, steps, writer.bytes_written)

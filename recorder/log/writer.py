@@ -61,6 +61,7 @@ class EpisodeWriter:
         self._overhand = False
         self._end_time_ns = 0
         self.bytes_written = 0
+        self.end_reason = ""  # why the episode ended, for the episode info (set before finish)
 
     # -- lifecycle ------------------------------------------------------------------
 
@@ -172,6 +173,7 @@ class EpisodeWriter:
             labels=self._labels,
             overhand=self._overhand,
             end_time_ns=self._end_time_ns,
+            end_reason=self.end_reason,
         )
 
 

@@ -28,8 +28,10 @@ from recorder.primitives.loop_geometry import first_loop
 NEAR_SIDE = 0.25  # where on the loop (from its crossing) the near side is taken
 END_OUT_M = 0.035  # the end is laid this far outside it, so its tip ends clear of the strands
 SWING_M = 0.11  # after swinging out this far
+SWING_BACK_M = 0.04  # and this far back towards the crossing
 SWEEP_M = 0.08  # the near side is carried this far out, over the end
 LIFT_M = 0.06
+CARRY_HEIGHT_M = 0.03  # the end is carried to the near side this high
 # The left jaws open only this wide on the near side: at the full 5 cm they often closed on
 # a second strand too, and the held loop was dragged with the end.
 NEAR_SIDE_APERTURE_M = 0.035
@@ -66,8 +68,9 @@ class TuckUnder(Primitive):
         b = rope.point_at(END_FRACTION)
         right = Motion("right", variation, rng)
         right.grasp_at(b, across(rope.tangent_at(END_FRACTION)))
-        right.move(xyz(b[:2], 0.03), 0.3, jitter=False)
-        right.move(xyz(q[:2] + SWING_M * out - 0.04 * along, 0.03), 0.8)
+        carry = CARRY_HEIGHT_M * variation.height_scale
+        right.move(xyz(b[:2], carry), 0.3 * CARRY_HEIGHT_M / 0.03, jitter=False)
+        right.move(xyz(q[:2] + SWING_M * out - SWING_BACK_M * along, carry), 0.8)
         approach = right.position
         right.move(xyz(q[:2] + END_OUT_M * out + offset, GRASP_HEIGHT_M), 0.5)
         laid = right.position

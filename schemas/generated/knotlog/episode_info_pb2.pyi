@@ -42,6 +42,7 @@ class EpisodeInfo(_message.Message):
     LABELS_FIELD_NUMBER: _builtins.int
     OVERHAND_FIELD_NUMBER: _builtins.int
     END_TIME_NS_FIELD_NUMBER: _builtins.int
+    END_REASON_FIELD_NUMBER: _builtins.int
     seed: _builtins.int
     """The episode's seed: base_seed * 100000 + index."""
     base_seed: _builtins.int
@@ -62,6 +63,11 @@ class EpisodeInfo(_message.Message):
     overhand: _builtins.bool
     end_time_ns: _builtins.int
     """Simulation time of the end of the last step (0 when there was none)."""
+    end_reason: _builtins.str
+    """Why the episode ended: "knot_tied", "too_many_failures", "rope_not_found",
+    "unreadable", "no_primitive", "cannot_plan" (the policy stopped) or "max_steps";
+    empty in files written before this field, or by a writer that was not told.
+    """
     @_builtins.property
     def labels(self) -> _containers.RepeatedScalarFieldContainer[_builtins.str]: ...
     def __init__(
@@ -82,10 +88,11 @@ class EpisodeInfo(_message.Message):
         labels: _abc.Iterable[_builtins.str] | None = ...,
         overhand: _builtins.bool = ...,
         end_time_ns: _builtins.int = ...,
+        end_reason: _builtins.str = ...,
     ) -> None: ...
     _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["base_seed", b"base_seed", "camera_json", b"camera_json", "end_time_ns", b"end_time_ns", "episode_settings_json", b"episode_settings_json", "gripper_params_json", b"gripper_params_json", "images", b"images", "index", b"index", "labels", b"labels", "overhand", b"overhand", "physics_params_json", b"physics_params_json", "rope_params_json", b"rope_params_json", "schema_version", b"schema_version", "seed", b"seed", "software_version", b"software_version", "steps", b"steps"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["base_seed", b"base_seed", "camera_json", b"camera_json", "end_reason", b"end_reason", "end_time_ns", b"end_time_ns", "episode_settings_json", b"episode_settings_json", "gripper_params_json", b"gripper_params_json", "images", b"images", "index", b"index", "labels", b"labels", "overhand", b"overhand", "physics_params_json", b"physics_params_json", "rope_params_json", b"rope_params_json", "schema_version", b"schema_version", "seed", b"seed", "software_version", b"software_version", "steps", b"steps"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
