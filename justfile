@@ -62,7 +62,7 @@ lint:
     {{venv}}/bin/ruff format --check recorder analysis schemas tests bench
     {{venv}}/bin/mypy recorder analysis schemas
 
-# Benchmarks: print side-by-side tables.
+# Benchmarks: print side-by-side tables; those that write bench/results/ make docs/performance.md.
 bench:
     {{py}} -m bench.simulation
     {{py}} -m bench.logging
@@ -70,6 +70,7 @@ bench:
     {{py}} -m bench.features
     {{py}} -m bench.evaluate
     {{py}} -m bench.review
+    {{py}} -m bench.page
 
 # Regenerate schemas/generated/ from schemas/knotlog/*.proto (protoc from grpcio-tools).
 schemas:

@@ -23,9 +23,7 @@ from recorder.records import EpisodeSettings
 from recorder.topology import Topology, analyse
 from recorder.trajectory import StepPlan
 
-MIN_COVERAGE = 0.9  # of the footprint explained by the skeleton, to trust what is seen
-MIN_LENGTH_SEEN = 0.85  # of the rope's first-seen length
-MAX_BLIND_RETRIES = 1  # retries on a rope the camera cannot read (see choose_primitive)
+MAX_BLIND_RETRIES = 2  # actions on a rope the camera cannot read (see choose_primitive)
 # Until pass_through has succeeded no knot is tied: a failure that leaves crossings no
 # primitive starts from is undone by straighten.
 LAST_UNKNOTTED = [p.name for p in SEQUENCE].index("pass_through")
@@ -68,7 +66,7 @@ STOP_REASONS = (
     "knot_tied",  # tighten succeeded: the sequence is done
     "too_many_failures",  # EpisodeSettings.max_failures
     "rope_not_found",  # the cloud holds nothing that looks like a rope
-    "unreadable",  # a failure left a tangle the camera cannot read, twice
+    "unreadable",  # a failure left a tangle the camera cannot read (twice, for tighten)
     "no_primitive",  # the rope is in no state a primitive starts from
     "cannot_plan",  # the chosen primitive found nothing to act on
 )
@@ -103,13 +101,6 @@ def perceive(points_in_world: NDArray[np.float32], memory: Memory) -> tuple[Scen
     return Scene(points_in_world, rope, analyse(rope.skeleton_in_world)), memory
 
 
-def readable(scene: Scene, memory: Memory) -> bool:
-    """Whether the skeleton explains what the camera sees: it covers nearly all of the
-    rope's footprint and is nearly as long as the rope was in the first picture."""
-    length = memory.rope_length_m or scene.rope.length_m
-    return scene.rope.coverage >= MIN_COVERAGE and scene.rope.length_m >= MIN_LENGTH_SEEN * length
-
-
 def choose_primitive(
     progress: int, last_failed: bool, perceived: Topology, *, readable: bool = True
 ) -> int | None:
@@ -126,8 +117,11 @@ def choose_primitive(
         return progress
     if not readable:
         # Only a primitive that plans from the footprint alone can act on a tangle the
-        # camera cannot read: a knot that was pulled on is pulled on again.
-        return progress if not SEQUENCE[progress].needs_skeleton else None
+        # camera cannot read: a knot that was pulled on is pulled on again, and before a
+        # knot is tied the end is drawn out straight by its tip.
+        if not SEQUENCE[progress].needs_skeleton:
+            return progress
+        return 0 if progress <= LAST_UNKNOTTED and not SEQUENCE[0].needs_skeleton else None
     if perceived.n_crossings == SEQUENCE[progress].crossings_expected:
         return progress
     if perceived.n_crossings == 0:
@@ -166,14 +160,14 @@ class ScriptedPolicy:
             scene, self.memory = perceive(points_in_world, self.memory)
         except perception.RopeNotFound:
             return Stop("rope_not_found")
-        can_read = readable(scene, self.memory)
+        can_read = scene.readable(self.memory)
         if self.last_failed and not can_read:
             self.blind_retries += 1  # acting on a rope it cannot read: once, not again
             if self.blind_retries > MAX_BLIND_RETRIES:
                 return Stop("unreadable")
         index = choose_primitive(self.progress, self.last_failed, scene.topology, readable=can_read)
         if index is None:
-            return Stop("no_primitive")
+            return Stop("no_primitive" if can_read or not self.last_failed else "unreadable")
         primitive = SEQUENCE[index]
         rng = step_rng(self.seed, step)
         variation = draw_variation(rng, self.settings.noise)

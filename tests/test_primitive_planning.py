@@ -93,3 +93,21 @@ def test_the_loop_is_read_off_the_footprint_where_the_skeleton_misses_it() -> No
     grasp = grasp_inside(loop.points, cloud, np.array([-0.25, -0.1, 0.0]))
     assert grasp is not None and 0.005 < grasp[0][0] < 0.04, "the end inside it is grasped"
     assert footprint_loop(footprint(standing).astype(np.float32), np.zeros(3)) is None
+
+
+def test_straighten_takes_the_working_end_by_its_tip_when_the_skeleton_cannot_be_trusted() -> None:
+    from recorder.memory import Memory
+    from recorder.primitives import REGISTRY, Variation
+
+    t = np.linspace(0.0, 1.0, 120)
+    curve = np.column_stack([-0.3 + 0.5 * t, 0.05 * np.sin(4 * t)])  # standing end at x = -0.3
+    cloud = footprint(curve).astype(np.float32)
+    # A skeleton that explains a third of the footprint: a tangle perception only half read.
+    partial = np.column_stack([curve[:40], np.full(40, 0.008)])
+    scene = Scene(cloud, RopeEstimate(partial, 0.17, coverage=0.33), analyse(partial))
+    memory = Memory(standing_end_xy=(-0.3, 0.0), rope_length_m=0.5)
+    assert not scene.readable(memory)
+    plan = REGISTRY["straighten"].plan(scene, memory, Variation.nominal(), np.random.default_rng(0))
+    (right,) = plan.trajectories
+    grasp = next(np.asarray(w.pose.position) for w in right.waypoints if w.closed)
+    assert np.linalg.norm(grasp[:2] - curve[-1]) < 0.02, (grasp, curve[-1])

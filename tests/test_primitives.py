@@ -161,8 +161,9 @@ def test_the_episode_policy_goes_on_retries_goes_back_or_gives_up_on_what_it_see
     assert choose_primitive(tuck, True, _curls(3)) == 0
     assert choose_primitive(passing, True, _curls(4)) == 0
     assert choose_primitive(tighten, True, _curls(4)) is None  # ... else the robot gives up
-    # A rope the camera cannot read is trusted only by a planner that needs no skeleton.
-    assert choose_primitive(passing, True, _curls(0), readable=False) is None
+    # A rope the camera cannot read is acted on only by a planner that needs no skeleton:
+    # straighten (by the footprint's tips) while no knot is tied, tighten after.
+    assert choose_primitive(passing, True, _curls(0), readable=False) == 0
     assert choose_primitive(tighten, True, _curls(0), readable=False) == tighten
 
 

@@ -21,6 +21,8 @@ from recorder.trajectory import GripperTrajectory, Waypoint
 from recorder.world import HOMES
 
 GRASP_HEIGHT_M = 0.006  # tool point just above the rope's centre line
+MIN_COVERAGE = 0.9  # of the footprint explained by the skeleton, to trust what is seen
+MIN_LENGTH_SEEN = 0.85  # of the rope's first-seen length
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,14 @@ class Scene:
     points_in_world: NDArray[np.float32]
     rope: RopeEstimate  # oriented so that fraction 0 is the standing end, 1 the working end
     topology: Topology  # of the perceived skeleton
+
+    def readable(self, memory: Memory) -> bool:
+        """Whether the skeleton explains what the camera sees: it covers nearly all of the
+        rope's footprint and is nearly as long as the rope was in the first picture."""
+        length = memory.rope_length_m or self.rope.length_m
+        return self.rope.coverage >= MIN_COVERAGE and self.rope.length_m >= (
+            MIN_LENGTH_SEEN * length
+        )
 
 
 @dataclass(frozen=True)

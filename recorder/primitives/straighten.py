@@ -17,6 +17,7 @@ from recorder.primitives.base import (
     across,
 )
 from recorder.primitives.frames import end_to_end_m, unit, xyz
+from recorder.primitives.tighten import footprint_tips
 
 STAGING_XY = np.array([0.40, -0.02])  # the working end is laid towards here, room for the loop
 REACH = 0.85  # of the rope's length, from the standing end: the rope ends up nearly straight
@@ -28,20 +29,25 @@ class Straighten(Primitive):
     name = "straighten"
     grippers = ("right",)
     crossings_expected = 0
+    needs_skeleton = False  # on a tangle it cannot read, it takes the footprint's tips
 
     def plan(
         self, scene: Scene, memory: Memory, variation: Variation, rng: np.random.Generator
     ) -> Plan:
         rope = scene.rope
         a, b = rope.point_at(0.0), rope.point_at(0.985)
-        reach = REACH * rope.length_m
+        tangent = rope.tangent_at(0.985)
+        if not scene.readable(memory):
+            a, b, tangent = _ends_from_footprint(scene, memory)
+        length = memory.rope_length_m or rope.length_m
+        reach = REACH * length
         out, room = _direction_with_room(a[:2], unit(STAGING_XY - a[:2]), reach)
         reach = max(min(reach, room), 0.0)
         goal = a[:2] + reach * out
         target = goal + np.asarray(variation.target_offset_m)
         carry = 0.03 * variation.height_scale
         m = Motion("right", variation, rng)
-        m.grasp_at(b, across(rope.tangent_at(0.985)))
+        m.grasp_at(b, across(tangent))
         m.move(xyz(b[:2], carry), 0.4, jitter=False)
         m.move(xyz(0.5 * (b[:2] + target), carry), 0.7)
         m.move(xyz(target, carry), 0.7)
@@ -83,3 +89,27 @@ def _direction_with_room(
         if room > best[0]:
             best = (room, d)
     return best[1], best[0]
+
+
+TIP_IN_M = 0.012  # the end is grasped this far in from the footprint's tip (as 0.985 is)
+
+
+def _ends_from_footprint(
+    scene: Scene, memory: Memory
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Standing end, working-end grasp point and the rope's direction there, from the
+    footprint's tips (as tighten finds them) when the skeleton cannot be trusted: the tip
+    nearer where the robot last saw the standing end is the standing end."""
+
+    standing_seen = np.asarray(
+        memory.standing_end_xy
+        if memory.standing_end_xy is not None
+        else scene.rope.point_at(0.0)[:2]
+    )
+    tip_a, tip_b, flat = footprint_tips(scene)
+    if np.linalg.norm(tip_b - standing_seen) < np.linalg.norm(tip_a - standing_seen):
+        tip_a, tip_b = tip_b, tip_a
+    near = flat[np.linalg.norm(flat - tip_b, axis=1) <= 0.03]
+    inward = unit(near.mean(axis=0) - tip_b) if len(near) else unit(tip_a - tip_b)
+    grasp = tip_b + TIP_IN_M * inward
+    return xyz(tip_a, 0.0), xyz(grasp, 0.0), xyz(-inward, 0.0)

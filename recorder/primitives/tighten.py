@@ -52,11 +52,7 @@ class Tighten(Primitive):
     ) -> Plan:
         # The tails are found in the footprint, not at the skeleton's ends: a skeleton read
         # only partly through the knot can end inside it, where no tail is.
-        pts = np.asarray(scene.points_in_world, dtype=np.float64)
-        flat = pts[pts[:, 2] <= MAX_HEIGHT_M, :2]
-        if len(flat) == 0:
-            raise PlanningError(self.name, "no rope footprint to find the tails in")
-        tip_a, tip_b = _tips(flat, scene)
+        tip_a, tip_b, flat = footprint_tips(scene, primitive=self.name)
         # Either hand may take either tail: each takes the nearer one, so that their paths
         # down to the rope do not cross (crossing grippers knock each other off the grasp).
         left_home, right_home = (np.asarray(HOMES[g].position[:2]) for g in ("left", "right"))
@@ -87,6 +83,19 @@ class Tighten(Primitive):
         if end_to_end_m(after.links) - end_to_end_m(before.links) < MIN_GAIN_M:
             return Outcome(False, "not_tightened")
         return Outcome(True, "ok")
+
+
+def footprint_tips(
+    scene: Scene, *, primitive: str = "tighten"
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The two tails' tips in the footprint of the rope lying on the table (see `_tips`),
+    and that footprint (x, y); raises PlanningError when the cloud shows none."""
+    pts = np.asarray(scene.points_in_world, dtype=np.float64)
+    flat = pts[pts[:, 2] <= MAX_HEIGHT_M, :2]
+    if len(flat) == 0:
+        raise PlanningError(primitive, "no rope footprint to find the tails in")
+    tip_a, tip_b = _tips(flat, scene)
+    return tip_a, tip_b, flat
 
 
 def _tips(
