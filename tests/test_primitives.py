@@ -19,6 +19,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from scipy.stats import binom
 from conftest import REPO
 
 from recorder.environment import Environment
@@ -29,18 +30,21 @@ from recorder.records import LABEL_FAILURE, EpisodeSettings
 from recorder.topology import Topology, analyse
 from recorder.trajectory import StepPlan
 
-NOMINAL_EPISODES = 10  # the first episodes of base seed 0, at noise 0
-# At least this many of them tie the knot (TODO: measured rate and binomial margin).
-MIN_KNOTS = 1
-# Per primitive, at least this share of its attempts succeeds (TODO: measured rates).
-MIN_ATTEMPT_SUCCESS = {
-    "straighten": 0.6,
-    "make_loop": 0.6,
-    "open_loop": 0.6,
-    "tuck_under": 0.4,
-    "pass_through": 0.1,
-    "tighten": 0.5,
+NOMINAL_EPISODES = 20  # the first episodes of base seed 0, at noise 0
+# Measured over 200 nominal episodes (base seeds 0 and 1, docs/simulator.md#measured): the
+# share that tie the knot, and per primitive the share of its attempts that succeed.
+KNOT_RATE = 0.60
+ATTEMPT_SUCCESS_RATE = {
+    "straighten": 0.53,
+    "make_loop": 0.92,
+    "open_loop": 0.94,
+    "tuck_under": 0.81,
+    "pass_through": 0.75,
+    "tighten": 0.87,
 }
+# A count fails its test only below this lower binomial quantile of the measured rate: a
+# machine on which the rate holds fails a given check about once in a thousand suites.
+FALSE_ALARM = 0.001
 SIMD_PATHS = {"native": {}, "baseline": {"NPY_DISABLE_CPU_FEATURES": "X86_V3"}}
 
 
@@ -97,12 +101,26 @@ def _finish(process: subprocess.Popen[str]) -> Run:
     return Run([json.loads(line) for line in out.splitlines()])
 
 
+def fewest_expected(trials: int, rate: float) -> int:
+    """The fewest successes of `trials` that a true `rate` gives in all but FALSE_ALARM of
+    runs (the binomial's lower quantile)."""
+    return int(binom.ppf(FALSE_ALARM, trials, rate))
+
+
+def test_the_knot_check_catches_the_old_policys_rate_more_often_than_not() -> None:
+    # The old policy tied one nominal episode in five on some machines: it would fail the
+    # check below in most suites, while today's fails it once in a thousand.
+    fewest = fewest_expected(NOMINAL_EPISODES, KNOT_RATE)
+    assert binom.cdf(fewest - 1, NOMINAL_EPISODES, 0.2) > 0.5
+    assert binom.cdf(fewest - 1, NOMINAL_EPISODES, KNOT_RATE) <= FALSE_ALARM
+
+
 @pytest.mark.parametrize("paths", list(SIMD_PATHS))
 def test_nominal_episodes_tie_the_knot_at_a_high_rate_with_either_simd_path(paths: str) -> None:
     runs = nominal_runs()
     run = runs.get(paths) or next(iter(runs.values()))
     assert len(run.episodes) == NOMINAL_EPISODES
-    assert run.knots >= MIN_KNOTS, [
+    assert run.knots >= fewest_expected(NOMINAL_EPISODES, KNOT_RATE), [
         [(s["attempted"], s["reason"]) for s in steps] for steps in run.episodes.values()
     ]
 
@@ -111,8 +129,9 @@ def test_nominal_episodes_tie_the_knot_at_a_high_rate_with_either_simd_path(path
 def test_every_primitive_mostly_succeeds_on_a_clean_scene_at_noise_zero(name: str) -> None:
     for paths, run in nominal_runs().items():
         ok, tried = run.attempt_success(name)
-        assert tried >= MIN_KNOTS, f"{paths}: {name} attempted {tried} times"
-        assert ok >= MIN_ATTEMPT_SUCCESS[name] * tried, f"{paths}: {name} {ok} of {tried}"
+        assert tried >= 1, f"{paths}: {name} never attempted"
+        fewest = fewest_expected(tried, ATTEMPT_SUCCESS_RATE[name])
+        assert ok >= fewest, f"{paths}: {name} {ok} of {tried}, expected at least {fewest}"
 
 
 def test_a_grasp_aimed_five_centimetres_beside_the_rope_is_a_missed_grasp() -> None:
