@@ -232,7 +232,7 @@ def result_rows(
             "quantity": "perception + policy, share of a step",
             "value": mind / wall_s,
             "unit": "share",
-            "target": f"<= {POLICY_TARGET}",
+            "target": f"<= {POLICY_TARGET:.0%}",
             "met": mind / wall_s <= POLICY_TARGET,
         }
     )

@@ -67,6 +67,7 @@ STOP_REASONS = (
     "too_many_failures",  # EpisodeSettings.max_failures
     "rope_not_found",  # the cloud holds nothing that looks like a rope
     "unreadable",  # a failure left a tangle the camera cannot read (twice, for tighten)
+    "tangled",  # straighten failed to lay out a tangle a failure left
     "no_primitive",  # the rope is in no state a primitive starts from
     "cannot_plan",  # the chosen primitive found nothing to act on
 )
@@ -109,12 +110,15 @@ def choose_primitive(
     the latest primitive of the sequence (up to the failed one) that starts from the
     crossings it sees: it retries the failed one, starts over from `straighten` when the
     rope shows no crossing or, before a knot can be tied (up to `pass_through`), when it
-    shows crossings no primitive starts from; it gives up when it sees no such state after
-    that, or when it cannot
-    read the rope well enough to trust what it sees (a tangle it only partly traced) and
-    the failed primitive needs to (all but `tighten`)."""
+    shows crossings no primitive starts from. It gives up when it sees no such state after
+    that; when a failed `straighten` left crossings or a rope it cannot read (pulling the
+    end again rarely undoes a tangle: docs/simulator.md); and when it cannot read the rope
+    well enough to trust what it sees (a tangle it only partly traced) and the failed
+    primitive needs to (all but `straighten` and `tighten`)."""
     if not last_failed:
         return progress
+    if progress == 0 and (not readable or perceived.n_crossings):
+        return None  # straighten failed to undo a tangle: pulling again rarely does
     if not readable:
         # Only a primitive that plans from the footprint alone can act on a tangle the
         # camera cannot read: a knot that was pulled on is pulled on again, and before a
@@ -167,7 +171,7 @@ class ScriptedPolicy:
                 return Stop("unreadable")
         index = choose_primitive(self.progress, self.last_failed, scene.topology, readable=can_read)
         if index is None:
-            return Stop("no_primitive" if can_read or not self.last_failed else "unreadable")
+            return Stop(self._why_nothing_fits(can_read))
         primitive = SEQUENCE[index]
         rng = step_rng(self.seed, step)
         variation = draw_variation(rng, self.settings.noise)
@@ -177,6 +181,11 @@ class ScriptedPolicy:
             return Stop("cannot_plan")
         self.progress = index
         return Action(step, primitive, variation, scene, plan)
+
+    def _why_nothing_fits(self, can_read: bool) -> str:
+        if self.last_failed and self.progress == 0:
+            return "tangled"
+        return "no_primitive" if can_read or not self.last_failed else "unreadable"
 
     def learn(self, action: Action, success: bool) -> None:
         plan = action.plan

@@ -19,8 +19,8 @@ from functools import cache
 
 import numpy as np
 import pytest
-from scipy.stats import binom
 from conftest import REPO
+from scipy.stats import binom
 
 from recorder.environment import Environment
 from recorder.memory import Memory
@@ -180,6 +180,10 @@ def test_the_episode_policy_goes_on_retries_goes_back_or_gives_up_on_what_it_see
     assert choose_primitive(tuck, True, _curls(3)) == 0
     assert choose_primitive(passing, True, _curls(4)) == 0
     assert choose_primitive(tighten, True, _curls(4)) is None  # ... else the robot gives up
+    # ... and once: a straighten that left crossings is not tried again on them.
+    assert choose_primitive(0, True, _curls(2)) is None
+    assert choose_primitive(0, True, _curls(0), readable=False) is None
+    assert choose_primitive(0, True, _curls(0)) == 0  # no crossing: only off target, retry
     # A rope the camera cannot read is acted on only by a planner that needs no skeleton:
     # straighten (by the footprint's tips) while no knot is tied, tighten after.
     assert choose_primitive(passing, True, _curls(0), readable=False) == 0
