@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from recorder.perception import RopeEstimate
 from recorder.primitives import Scene
 from recorder.primitives.footprint_loop import footprint_loop
-from recorder.primitives.tighten import _tips
+from recorder.primitives.tighten import footprint_tips
 from recorder.primitives.tucked_end import END_APERTURE_M, grasp_inside
 from recorder.topology import analyse
 
@@ -49,7 +49,7 @@ def test_tighten_takes_the_tails_tips_not_the_bends_of_the_knot() -> None:
     skeleton = np.column_stack([curve, z])
     rope = RopeEstimate(skeleton, 1.0)
     scene = Scene(cloud.astype(np.float32), rope, analyse(skeleton))
-    tips = _tips(cloud[:, :2], scene)
+    tips = footprint_tips(scene)[:2]
     for tip in tips:
         nearest_end = min(float(np.linalg.norm(tip - e)) for e in curve[[0, -1]])
         assert nearest_end < 0.01, (tip, curve[[0, -1]])
