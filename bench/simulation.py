@@ -186,7 +186,7 @@ def report(steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim
             f"{seconds:.2f} s ({seconds / wall_s:.0%})",
             ratio,
         )
-    mind = timers.seconds["perception"] + timers.seconds["policy"]
+    mind = mind_seconds(timers)
     table.add_row(
         f"perception + policy, of a step (target <= {POLICY_TARGET:.0%})",
         f"{mind / wall_s:.1%} ({mind / max(steps, 1) * 1e3:.0f} ms a step)",
@@ -194,6 +194,11 @@ def report(steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim
     )
     table.caption = "time ratios: against raw physics stepping the same simulated time"
     return table
+
+
+def mind_seconds(timers: Timers) -> float:
+    """The robot's own thinking: perception and the policy (held to POLICY_TARGET)."""
+    return timers.seconds["perception"] + timers.seconds["policy"]
 
 
 def result_rows(
@@ -226,7 +231,7 @@ def result_rows(
                 "unit": "share",
             }
         )
-    mind = timers.seconds["perception"] + timers.seconds["policy"]
+    mind = mind_seconds(timers)
     rows.append(
         {
             "quantity": "perception + policy, share of a step",

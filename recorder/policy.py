@@ -66,7 +66,7 @@ STOP_REASONS = (
     "knot_tied",  # tighten succeeded: the sequence is done
     "too_many_failures",  # EpisodeSettings.max_failures
     "rope_not_found",  # the cloud holds nothing that looks like a rope
-    "unreadable",  # a failure left a tangle the camera cannot read (twice, for tighten)
+    "unreadable",  # a failure left a tangle the camera cannot read, after MAX_BLIND_RETRIES
     "tangled",  # straighten failed to lay out a tangle a failure left
     "no_primitive",  # the rope is in no state a primitive starts from
     "cannot_plan",  # the chosen primitive found nothing to act on
@@ -166,7 +166,7 @@ class ScriptedPolicy:
             return Stop("rope_not_found")
         can_read = scene.readable(self.memory)
         if self.last_failed and not can_read:
-            self.blind_retries += 1  # acting on a rope it cannot read: once, not again
+            self.blind_retries += 1  # acting on a rope it cannot read: MAX_BLIND_RETRIES times
             if self.blind_retries > MAX_BLIND_RETRIES:
                 return Stop("unreadable")
         index = choose_primitive(self.progress, self.last_failed, scene.topology, readable=can_read)

@@ -69,7 +69,7 @@ class TuckUnder(Primitive):
         right = Motion("right", variation, rng)
         right.grasp_at(b, across(rope.tangent_at(END_FRACTION)))
         carry = CARRY_HEIGHT_M * variation.height_scale
-        right.move(xyz(b[:2], carry), 0.3 * CARRY_HEIGHT_M / 0.03, jitter=False)
+        right.move(xyz(b[:2], carry), 0.3, jitter=False)
         right.move(xyz(q[:2] + SWING_M * out - SWING_BACK_M * along, carry), 0.8)
         approach = right.position
         right.move(xyz(q[:2] + END_OUT_M * out + offset, GRASP_HEIGHT_M), 0.5)

@@ -242,15 +242,15 @@ def rope_ends_near(
     tip_like &= np.linalg.norm(flat[around] - near_xy, axis=1) <= reach_m
     if not np.any(tip_like):
         return []
-    cand = around[tip_like]
+    cand, cand_behind, cand_centroid = around[tip_like], behind[tip_like], centroid[tip_like]
     groups = components(flat[cand], 2 * END_CELL_M + 1e-9)
     ends = []
     for g in np.unique(groups):
         members = np.flatnonzero(groups == g)
         # The most one-sided point of the group is the tip itself.
-        best = members[int(np.argmax(behind[tip_like][members]))]
+        best = members[int(np.argmax(cand_behind[members]))]
         tip = flat[cand[best]]
-        direction = tip - centroid[tip_like][best]
+        direction = tip - cand_centroid[best]
         ends.append((tip, direction / max(float(np.linalg.norm(direction)), 1e-12)))
     ends.sort(key=lambda e: float(np.linalg.norm(e[0] - near_xy)))
     return ends
