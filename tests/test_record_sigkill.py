@@ -26,7 +26,14 @@ def test_sigkill_leaves_complete_files_and_resume_completes_the_set(
         partial_steps = [flushed_steps(p) for p in out.glob("*.partial")]
         return bool(list(out.glob("*.mcap"))) and any(n >= 1 for n in partial_steps)
 
-    wait_for(proc, mid_recording)
+    # The moment must still hold when the kill lands: the group is frozen (SIGSTOP),
+    # the moment checked again, and only then killed; otherwise it runs on.
+    while True:
+        wait_for(proc, mid_recording)
+        os.killpg(proc.pid, signal.SIGSTOP)
+        if mid_recording():
+            break
+        os.killpg(proc.pid, signal.SIGCONT)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
