@@ -83,18 +83,34 @@ def run_index(args: argparse.Namespace) -> int:
 
 
 def add_query_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("sql", metavar="SQL", help="SQL to run (statements that only read)")
+    parser.add_argument(
+        "sql",
+        metavar="SQL",
+        help="SQL that only reads: SELECT (also FROM-first, WITH, SHOW, DESCRIBE, SUMMARIZE), "
+        "CALL, EXPLAIN [ANALYZE] of a SELECT, and the read-only PRAGMAs show_tables, "
+        "table_info, database_size, ... (a refusal lists them all); anything else (COPY, "
+        "ATTACH, IMPORT/EXPORT DATABASE, SET, CREATE, INSTALL/LOAD, ...) is refused. The "
+        "index is opened read-only with its settings locked, and without --allow-files no "
+        "file outside it can be read",
+    )
     add_db_argument(parser, "the index database")
     parser.add_argument("--format", choices=("table", "csv", "json"), default="table")
+    parser.add_argument(
+        "--allow-files",
+        action="store_true",
+        help="let read_csv, read_parquet, read_json, glob, ... read local files (off by "
+        "default); nothing is written even then",
+    )
 
 
 def run_query(args: argparse.Namespace) -> int:
-    from analysis import query
+    from analysis import query, readonly_sql
 
-    con = query.connect(args.db)
+    con = readonly_sql.connect(args.db, allow_files=args.allow_files)
     try:
-        names, rows = query.run(con, args.sql)
-    except query.SqlError as e:
+        hint = "" if args.allow_files else query.FILES_HINT
+        names, rows = query.run(con, args.sql, files_hint=hint)
+    except readonly_sql.SqlError as e:
         print(f"{PROG}: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     finally:

@@ -1,10 +1,11 @@
-"""`knotlog query`: SQL over the index, on a read-only connection, printed as a table,
-CSV or JSON.
+"""`knotlog query`: SQL over the index, on `readonly_sql`'s locked read-only connection,
+printed as a table, CSV or JSON.
 
-Only statements that read are run (SELECT and friends, EXPLAIN, PRAGMA, CALL); anything
-else is refused before it reaches DuckDB, and the connection is read-only besides. Every
-failure is one line: the index missing or being written by another process
-(`QueryError`, exit status 1), a SQL error or a refused statement (`SqlError`, exit 2).
+Only statements that read are run (`readonly_sql.check`: SELECT, CALL, EXPLAIN [ANALYZE] of a
+SELECT, a few PRAGMAs); anything else is refused before it reaches DuckDB, and the
+connection could not write or touch a file besides. Every failure is one line: the index
+missing or being written by another process (`KnotlogError`, exit status 1), a SQL error or
+a refused statement (`readonly_sql.SqlError`, exit 2).
 """
 
 from __future__ import annotations
@@ -17,54 +18,22 @@ import math
 import sys
 import uuid
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, TextIO
 
 import duckdb
 
-from recorder.exceptions import KnotlogError
+from analysis import readonly_sql
 
-READ_STATEMENTS = frozenset({"SELECT", "EXPLAIN", "PRAGMA", "CALL"})
 FORMATS = ("table", "csv", "json")
+FILES_HINT = "; `knotlog query --allow-files` reads files (and never writes them)"
 
 
-class SqlError(KnotlogError):
-    """The statement failed or was refused (exit status 2)."""
-
-
-def _one_line(error: BaseException) -> str:
-    return " ".join(str(error).split())
-
-
-def connect(db_path: Path) -> duckdb.DuckDBPyConnection:
-    if not db_path.is_file():
-        raise KnotlogError(f"no index at {db_path}; make one with `knotlog index`")
-    try:
-        return duckdb.connect(str(db_path), read_only=True)
-    except duckdb.IOException as e:
-        if "lock" in str(e).lower():
-            raise KnotlogError(
-                f"the index {db_path} is being written by another process; "
-                "try again when it finishes"
-            ) from e
-        raise KnotlogError(f"cannot open the index {db_path}: {_one_line(e)}") from e
-    except duckdb.Error as e:
-        raise KnotlogError(f"cannot open the index {db_path}: {_one_line(e)}") from e
-
-
-def run(con: duckdb.DuckDBPyConnection, sql: str) -> tuple[list[str], list[tuple[Any, ...]]]:
-    """Column names and rows of the last statement of `sql`."""
-    try:
-        statements = con.extract_statements(sql)
-    except duckdb.Error as e:
-        raise SqlError(_one_line(e)) from e
-    if not statements:
-        raise SqlError("no SQL statement given")
-    for statement in statements:
-        kind = statement.type.name
-        if kind not in READ_STATEMENTS:
-            allowed = ", ".join(sorted(READ_STATEMENTS))
-            raise SqlError(f"refused: {kind} statement; only {allowed} statements are run")
+def run(
+    con: duckdb.DuckDBPyConnection, sql: str, *, files_hint: str = FILES_HINT
+) -> tuple[list[str], list[tuple[Any, ...]]]:
+    """Column names and rows of the last statement of `sql`, each statement checked by
+    `readonly_sql.statements` first; `files_hint` ends a refusal to touch a file."""
+    statements = readonly_sql.statements(con, sql)
     try:
         for statement in statements[:-1]:
             con.execute(statement)
@@ -72,9 +41,7 @@ def run(con: duckdb.DuckDBPyConnection, sql: str) -> tuple[list[str], list[tuple
         names = [d[0] for d in cursor.description or []]
         return names, cursor.fetchall() if names else []
     except duckdb.Error as e:
-        if "read-only" in str(e):
-            raise SqlError(f"refused: the index is read-only here ({_one_line(e)})") from e
-        raise SqlError(_one_line(e)) from e
+        raise readonly_sql.sql_error(e, files_hint=files_hint) from e
 
 
 def _plain(value: Any) -> Any:

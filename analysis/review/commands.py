@@ -28,7 +28,9 @@ def add_review_arguments(parser: argparse.ArgumentParser) -> None:
         "--where",
         metavar="COND",
         help="replay every indexed step for which this SQL condition on the steps table holds, "
-        "e.g. \"label = 'failure'\", one after another in one recording",
+        "e.g. \"label = 'failure'\", one after another in one recording. COND is one SQL "
+        "expression (subqueries that read the index included), never a statement; it runs on "
+        "a read-only connection that reads no file outside the index",
     )
     parser.add_argument(
         "--model", type=Path, metavar="FILE", help="show this model's prediction for each step"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from analysis import query
+from analysis import readonly_sql
 from analysis.review import episode, output, predictions, recording, selection, texts
 from analysis.review.blueprint import default_blueprint
 from recorder.cli import PROG
@@ -97,7 +97,7 @@ def _run_where(args: argparse.Namespace) -> int:
     try:
         chosen = selection.select(con, db, args.where)
         shown, note = predictions.from_index(con)
-    except query.SqlError as e:
+    except readonly_sql.SqlError as e:
         print(f"{PROG}: {e}", file=sys.stderr, flush=True)
         return 2
     finally:

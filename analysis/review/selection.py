@@ -1,5 +1,7 @@
 """The steps an SQL condition selects from the index (`--db FILE --where COND`), and an
-episode file's id in the index. The database is opened read-only."""
+episode file's id in the index. The database is opened by `readonly_sql.connect` (read-only,
+no file outside it, settings locked), and the condition is parsed as one SQL expression,
+never pasted into a statement."""
 
 from __future__ import annotations
 
@@ -8,7 +10,7 @@ from pathlib import Path
 
 import duckdb
 
-from analysis import query
+from analysis import readonly_sql
 from recorder.exceptions import KnotlogError
 
 
@@ -20,8 +22,8 @@ class SelectedStep:
 
 
 def connect(db_path: Path) -> duckdb.DuckDBPyConnection:
-    """Read-only; one-line errors for a missing index or one being written."""
-    con = query.connect(db_path)
+    """Locked down and read-only; one-line errors for a missing index or one being written."""
+    con = readonly_sql.connect(db_path)
     tables = {row[0] for row in con.execute("SELECT table_name FROM duckdb_tables()").fetchall()}
     if not {"episodes", "steps"} <= tables:
         con.close()
@@ -31,18 +33,32 @@ def connect(db_path: Path) -> duckdb.DuckDBPyConnection:
 
 def select(con: duckdb.DuckDBPyConnection, db_path: Path, where: str) -> list[SelectedStep]:
     """The steps for which `where` (an SQL condition on the `steps` table's columns) holds,
-    by episode_id then step. A bad condition raises `query.SqlError` (DuckDB's message)."""
+    by episode_id then step. A condition that is not one expression, or fails, raises
+    `readonly_sql.SqlError` (DuckDB's message)."""
     if not where.strip():
-        raise query.SqlError("--where needs a condition, e.g. \"label = 'failure'\"")
-    sql = (
-        "SELECT m.episode_id, m.step, e.path FROM "
-        f"(SELECT episode_id, step FROM steps WHERE ({where})\n) AS m "
-        "JOIN episodes AS e USING (episode_id) ORDER BY m.episode_id, m.step"
-    )
+        raise readonly_sql.SqlError("--where needs a condition, e.g. \"label = 'failure'\"")
+    # A first parse only to name the break-out in the message: the condition wrapped as a
+    # WHERE clause must still be one statement ("1=1); DROP TABLE steps; SELECT (1" is three).
     try:
-        rows = con.execute(sql).fetchall()
+        wrapped = con.extract_statements(f"SELECT 1 FROM steps WHERE ({where}\n)")
+    except duckdb.Error:
+        wrapped = []  # a syntax error: the expression parser below says where
+    if len(wrapped) > 1:
+        raise readonly_sql.SqlError(
+            f"refused: --where takes one SQL condition, and {where!r} makes "
+            f"{len(wrapped)} statements of it"
+        )
+    try:
+        # DuckDB parses a relation's filter as one expression (no clause, no statement).
+        matching = con.table("steps").filter(where).project("episode_id, step")
+        paths = con.table("episodes").project("episode_id, path")
+        joined = matching.join(paths, "episode_id").project("episode_id, step, path")
+        rows = joined.order("episode_id, step").fetchall()
+    except duckdb.ParserException as e:
+        message = " ".join(str(e).split())
+        raise readonly_sql.SqlError(f"--where {where!r} is not one SQL condition: {message}") from e
     except duckdb.Error as e:
-        raise query.SqlError(" ".join(str(e).split())) from e
+        raise readonly_sql.sql_error(e) from e
     folder = db_path.resolve().parent
     return [SelectedStep(int(e), int(s), folder / p) for e, s, p in rows]
 
