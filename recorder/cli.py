@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib
+import ipaddress
 import json
 import math
 import os
@@ -80,6 +81,17 @@ positive_int = _checked(int, lambda v: v > 0, "a positive integer")
 non_negative_int = _checked(int, lambda v: v >= 0, "an integer >= 0")
 unit_float = _checked(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 non_negative_float = _checked(float, lambda v: math.isfinite(v) and v >= 0, "a finite number >= 0")
+port_number = _checked(int, lambda v: 1 <= v <= 65535, "a port number in 1..65535")
+
+
+def ip_address(text: str) -> str:
+    """An IPv4 or IPv6 address (`--bind`), in its normal form."""
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected an IP address such as 127.0.0.1, got {text!r}"
+        ) from None
 
 
 # -- the simulator, imported on first use ------------------------------------------------

@@ -1,18 +1,13 @@
 """`knotlog review EPISODE`: the .rrd it writes read back with rerun's own reader (entities,
 both timelines, the step texts), damaged and non-MCAP files, predictions marked right or
-wrong, and serving the web viewer."""
+wrong (serving the web viewer: test_review_serve.py)."""
 
 from __future__ import annotations
 
 import importlib
-import queue
 import shutil
-import signal
-import socket
 import subprocess
 import sys
-import threading
-import urllib.request
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -325,45 +320,3 @@ def test_the_gripper_sketch_matches_the_simulated_gripper() -> None:
         gripper.FINGER_CENTRE_Z,
         gripper.PALM_CENTRE_Z,
     )
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
-def test_serve_prints_the_web_viewer_url_and_stops_cleanly_on_ctrl_c(episode_file: Path) -> None:
-    grpc_port, web_port = _free_port(), _free_port()
-    command = [sys.executable, "-m", "recorder.cli", "review", str(episode_file), "--serve"]
-    ports = ["--grpc-port", str(grpc_port), "--web-port", str(web_port)]
-    process = subprocess.Popen(
-        [*command, *ports], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    lines: queue.Queue[str] = queue.Queue()
-    stdout = process.stdout
-    assert stdout is not None
-
-    def read() -> None:
-        for text in stdout:
-            lines.put(text)
-
-    threading.Thread(target=read, daemon=True).start()
-    try:
-        url = ""
-        while not url:
-            line = lines.get(timeout=60)
-            if "http://" in line:
-                url = line.split(" at ", 1)[1].strip()
-        assert url.startswith(f"http://localhost:{web_port}/?url=rerun%2Bhttp%3A%2F%2Flocalhost")
-        with urllib.request.urlopen(url, timeout=10) as page:
-            assert page.status == 200
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=30)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
-    assert process.returncode == 0
-    assert "Traceback" not in err and "stopped serving" in err

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from recorder.cli import Command, positive_int
+from recorder.cli import Command, ip_address, port_number
 
 DEFAULT_DB = "logs/default/index.duckdb"
 
@@ -47,16 +47,25 @@ def add_review_arguments(parser: argparse.ArgumentParser) -> None:
     sink.add_argument(
         "--serve",
         action="store_true",
-        help="serve rerun's web viewer on localhost and print its URL; Ctrl-C stops",
+        help="serve rerun's web viewer and the recording on 127.0.0.1 only (every port; "
+        "--bind widens it) and print the viewer's URL; Ctrl-C stops",
     )
     sink.add_argument(
         "--spawn", action="store_true", help="spawn the native viewer (the default on a display)"
     )
     parser.add_argument(
-        "--grpc-port", type=positive_int, default=9876, metavar="N", help="--serve's data port"
+        "--grpc-port", type=port_number, default=9876, metavar="N", help="--serve's data port"
     )
     parser.add_argument(
-        "--web-port", type=positive_int, default=9090, metavar="N", help="--serve's web port"
+        "--web-port", type=port_number, default=9090, metavar="N", help="--serve's web port"
+    )
+    parser.add_argument(
+        "--bind",
+        type=ip_address,
+        default="127.0.0.1",
+        metavar="ADDRESS",
+        help="the address --serve listens on (default: 127.0.0.1, this machine only); "
+        "0.0.0.0 or :: serves every host that can reach this one, with a warning",
     )
 
 

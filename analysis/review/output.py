@@ -1,24 +1,20 @@
-"""Where a review recording goes: an .rrd file, rerun's web viewer served from this
-process, or a spawned native viewer. The sink is attached before anything is logged."""
+"""Where a review recording goes: an .rrd file, rerun's web viewer served on loopback
+(`serving`), or a spawned native viewer. The sink is attached before anything is logged."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 import shutil
-import signal
-import socket
 import sys
-import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
-from urllib.parse import quote
 
 import rerun as rr
 import rerun.blueprint as rrb
 
+from analysis.review import serving
 from recorder.exceptions import KnotlogError
 
 APPLICATION_ID = "knotlog_review"
@@ -31,6 +27,7 @@ class Sink:
     path: Path | None = None  # for "save"
     grpc_port: int = 9876
     web_port: int = 9090
+    bind: str = serving.LOOPBACK  # for "serve"
 
 
 def has_display() -> bool:
@@ -42,21 +39,11 @@ def recording_id(*parts: str) -> uuid.UUID:
     return uuid.uuid5(_NAMESPACE, "\n".join(parts))
 
 
-def _port_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("0.0.0.0", port))
-        except OSError:
-            return False
-    return True
-
-
 def open_recording(
     sink: Sink, *, name: str, rec_id: uuid.UUID, blueprint: rrb.Blueprint
-) -> tuple[rr.RecordingStream, str | None]:
+) -> tuple[rr.RecordingStream, serving.Served | None]:
     """A new recording stream (never the global one) attached to `sink`, and for "serve"
-    the web viewer's URL."""
+    the server it streams to."""
     if sink.kind == "save":  # checked first: a stream that cannot be saved warns at exit
         assert sink.path is not None
         try:
@@ -66,12 +53,12 @@ def open_recording(
         except OSError as e:
             raise KnotlogError(f"cannot write {sink.path}: {e.strerror or e}") from e
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=rec_id, send_properties=False)
-    url = _attach(rec, sink, blueprint)
+    served = _attach(rec, sink, blueprint)
     rec.send_recording_name(name)
-    return rec, url
+    return rec, served
 
 
-def _attach(rec: rr.RecordingStream, sink: Sink, blueprint: rrb.Blueprint) -> str | None:
+def _attach(rec: rr.RecordingStream, sink: Sink, blueprint: rrb.Blueprint) -> serving.Served | None:
     if sink.kind == "save":
         assert sink.path is not None
         try:
@@ -88,17 +75,9 @@ def _attach(rec: rr.RecordingStream, sink: Sink, blueprint: rrb.Blueprint) -> st
         except Exception as e:
             raise KnotlogError(f"cannot spawn the rerun viewer: {_one_line(e)}") from e
         return None
-    for port, option in ((sink.grpc_port, "--grpc-port"), (sink.web_port, "--web-port")):
-        if not _port_free(port):
-            raise KnotlogError(f"port {port} is in use; choose another with {option}")
-    grpc_url = rec.serve_grpc(grpc_port=sink.grpc_port, default_blueprint=blueprint)
-    try:
-        rr.serve_web_viewer(web_port=sink.web_port, open_browser=False, connect_to=grpc_url)
-    except Exception as e:
-        rec.disconnect()
-        raise KnotlogError(f"cannot serve the web viewer: {_one_line(e)}") from e
-    grpc_url = grpc_url.replace("127.0.0.1", "localhost")
-    return f"http://localhost:{sink.web_port}/?url={quote(grpc_url, safe='')}"
+    return serving.start(
+        rec, bind=sink.bind, grpc_port=sink.grpc_port, web_port=sink.web_port, blueprint=blueprint
+    )
 
 
 def _one_line(error: BaseException) -> str:
@@ -114,27 +93,3 @@ def close(rec: rr.RecordingStream) -> None:
             rec.disconnect()
         raise KnotlogError(f"the recording could not be delivered: {_one_line(e)}") from e
     rec.disconnect()
-
-
-def _stop(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
-def serve_until_interrupted(rec: rr.RecordingStream, url: str) -> int:
-    """Print the viewer's URL and keep serving until Ctrl-C or SIGTERM; exit status 0."""
-    print(f"serving the rerun web viewer at {url}", flush=True)
-    print("press Ctrl-C to stop", file=sys.stderr, flush=True)
-    previous = signal.signal(signal.SIGTERM, _stop)
-    try:
-        rec.flush(timeout_sec=60)
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        print("stopped serving", file=sys.stderr, flush=True)
-    except Exception as e:
-        raise KnotlogError(f"serving failed: {_one_line(e)}") from e
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        with contextlib.suppress(Exception):
-            rec.disconnect()
-    return 0

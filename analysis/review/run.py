@@ -10,7 +10,7 @@ from pathlib import Path
 import rerun as rr
 
 from analysis import readonly_sql
-from analysis.review import episode, output, predictions, recording, selection, texts
+from analysis.review import episode, output, predictions, recording, selection, serving, texts
 from analysis.review.blueprint import default_blueprint
 from recorder.cli import PROG
 from recorder.exceptions import KnotlogError
@@ -34,7 +34,15 @@ def _sink(args: argparse.Namespace, default_path: Path) -> output.Sink | str:
     if args.save is not None:
         return output.Sink("save", args.save, **ports)
     if args.serve:
-        return output.Sink("serve", **ports)
+        if args.grpc_port == args.web_port:
+            return f"--grpc-port and --web-port are both {args.grpc_port}; give two ports"
+        if not serving.is_loopback(args.bind):
+            _warn(
+                f"--bind {args.bind}: the viewer and the recording are served beyond this "
+                f"machine, to every host that can reach {serving.reached(args.bind)} on ports "
+                f"{args.grpc_port} and {args.web_port}"
+            )
+        return output.Sink("serve", bind=args.bind, **ports)
     if args.spawn or output.has_display():
         if not output.has_display() and sys.platform.startswith("linux"):
             return "--spawn needs a display ($DISPLAY or $WAYLAND_DISPLAY); use --save or --serve"
@@ -76,16 +84,17 @@ def _run_episode(args: argparse.Namespace) -> int:
             con.close()
     if args.model is not None:
         shown = predictions.from_model(args.model, [(key, path)])
-    rec, url = output.open_recording(
+    rec, served = output.open_recording(
         sink,
         name=f"episode {ep.seed} ({path.name})",
         rec_id=output.recording_id("episode", ep.content_hash),
         blueprint=default_blueprint(),
     )
-    recording.log_episode(rec, ep, key=key, predictions=shown)
+    with serving.stopped_on_error(served):
+        recording.log_episode(rec, ep, key=key, predictions=shown)
     labels = {(key, s.index): s.label for s in ep.steps}
     summary = f"{_count(len(ep.steps), 'step')} of episode {ep.seed}" + _verdicts(shown, labels)
-    return _finish(rec, sink, url, summary)
+    return _finish(rec, sink, served, summary)
 
 
 def _run_where(args: argparse.Namespace) -> int:
@@ -132,23 +141,24 @@ def _run_where(args: argparse.Namespace) -> int:
     if not playlist:
         raise KnotlogError(f"none of the {len(chosen)} selected steps could be read")
     parts = [f"{ep.content_hash}:{step.index}" for _, ep, step in playlist]
-    rec, url = output.open_recording(
+    rec, served = output.open_recording(
         sink,
         name=f"steps where {args.where}",
         rec_id=output.recording_id("steps", args.where, *parts),
         blueprint=default_blueprint(playlist=True),
     )
     at_ns = 0
-    for ordinal, (key, ep, step) in enumerate(playlist):
-        at_ns = recording.log_step(
-            rec, ep, step, key=key, predictions=shown, at_ns=at_ns, sequence=ordinal
-        )
+    with serving.stopped_on_error(served):
+        for ordinal, (key, ep, step) in enumerate(playlist):
+            at_ns = recording.log_step(
+                rec, ep, step, key=key, predictions=shown, at_ns=at_ns, sequence=ordinal
+            )
     labels = {(key, step.index): step.label for key, _, step in playlist}
     summary = (
         f"{_count(len(playlist), 'step')} of {_count(len({k for k, _, _ in playlist}), 'episode')} "
         f"where {args.where}" + _verdicts(shown, labels)
     )
-    return _finish(rec, sink, url, summary)
+    return _finish(rec, sink, served, summary)
 
 
 def _count(n: int, noun: str) -> str:
@@ -162,11 +172,12 @@ def _verdicts(shown: texts.Predictions | None, labels: dict[tuple[int, int], str
     return f"; predictions: {right} right, {wrong} wrong, {len(labels) - right - wrong} none"
 
 
-def _finish(rec: rr.RecordingStream, sink: output.Sink, url: str | None, summary: str) -> int:
-    if sink.kind == "serve":
-        assert url is not None
+def _finish(
+    rec: rr.RecordingStream, sink: output.Sink, served: serving.Served | None, summary: str
+) -> int:
+    if served is not None:
         print(summary, flush=True)
-        return output.serve_until_interrupted(rec, url)
+        return serving.serve_until_interrupted(rec, served)
     output.close(rec)
     if sink.kind == "save":
         assert sink.path is not None
