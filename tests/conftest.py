@@ -4,6 +4,7 @@ record tests."""
 
 from __future__ import annotations
 
+import resource
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +16,20 @@ REPO = Path(__file__).resolve().parents[1]
 SMALL_RECORDING = ("--episodes", "3", "--max-steps", "2", "--images", "--seed", "0")
 
 
-def run_knotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+# The address space of a capped run: an input that makes knotlog allocate without bound
+# then fails as MemoryError instead of swapping the machine.
+MEMORY_CAP = 3 << 30
+
+
+def run_knotlog(
+    *args: str, timeout: float = 300, memory_cap: int | None = None
+) -> subprocess.CompletedProcess[str]:
+    """`knotlog ARGS` in a new process; its address space capped at `memory_cap` bytes."""
+
+    def cap() -> None:
+        assert memory_cap is not None
+        resource.setrlimit(resource.RLIMIT_AS, (memory_cap, memory_cap))
+
     return subprocess.run(
         [sys.executable, "-m", "recorder.cli", *args],
         capture_output=True,
@@ -23,6 +37,7 @@ def run_knotlog(*args: str, timeout: float = 300) -> subprocess.CompletedProcess
         cwd=REPO,
         timeout=timeout,
         check=False,
+        preexec_fn=cap if memory_cap else None,
     )
 
 

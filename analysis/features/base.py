@@ -7,14 +7,15 @@ parameters, so every step's vector lines up with every other's.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted
 
+from analysis.features.constraints import Range, check_memory, check_ranges
 from analysis.features.samples import StepSample
 
 
@@ -29,26 +30,29 @@ def as_samples(X: Any) -> list[StepSample]:
     return samples
 
 
-def check_grippers(grippers: Any) -> tuple[str, ...]:
-    if isinstance(grippers, str) or not all(isinstance(g, str) for g in grippers):
-        raise ValueError(f"grippers must be a sequence of names, got {grippers!r}")
-    names = tuple(grippers)
-    if not names or len(set(names)) != len(names):
-        raise ValueError(f"grippers must be distinct and non-empty, got {grippers!r}")
-    return names
-
-
-def check_positive_int(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-
-
 class StepFeatures(TransformerMixin, BaseEstimator):  # type: ignore[misc]
-    """Base: `fit` validates the parameters and fixes the layout; `transform` is per step."""
+    """Base: `fit` validates the parameters and fixes the layout; `transform` is per step.
+
+    Each subclass declares its parameters' ranges in `_parameter_ranges` and the
+    parameters its number of values depends on in `_sizing`; `fit` checks both (see
+    `analysis.features.constraints`) before it allocates anything. scikit-learn's
+    convention is to validate in `fit`, not in `__init__` or `set_params`."""
+
+    _parameter_ranges: ClassVar[Mapping[str, Range]] = {}
+    _sizing: ClassVar[tuple[str, ...]] = ()
+
+    def check_params(self) -> None:
+        """A one-line `ValueError` for a parameter outside its range, or a parameter set
+        whose step would take more memory than `constraints.MAX_STEP_BYTES`; sets the
+        learned attributes the layout is made from. Allocates nothing."""
+        params = self.get_params(deep=False)
+        check_ranges(self._parameter_ranges, params)
+        self._validate_params_()
+        check_memory(self._n_values(), {name: params[name] for name in self._sizing})
 
     def fit(self, X: Sequence[StepSample], y: Any = None) -> StepFeatures:
         as_samples(X)
-        self._validate_params_()
+        self.check_params()
         self.feature_names_out_ = np.asarray(self._feature_names(), dtype=object)
         self.n_features_out_ = len(self.feature_names_out_)
         return self
@@ -70,8 +74,13 @@ class StepFeatures(TransformerMixin, BaseEstimator):  # type: ignore[misc]
         tags.requires_fit = True
         return tags
 
-    # Subclasses implement these three.
+    # Subclasses implement these four.
     def _validate_params_(self) -> None:
+        """What the ranges do not say (relations between parameters); learned attributes."""
+        raise NotImplementedError
+
+    def _n_values(self) -> int:
+        """The number of values per step, computed without building the layout."""
         raise NotImplementedError
 
     def _feature_names(self) -> list[str]:

@@ -77,18 +77,27 @@ def params_hash(kind: str, estimator: StepFeatures) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def make_estimator(kind: str, params: Mapping[str, Any]) -> StepFeatures:
+    """A transformer of `kind` with `params` (as `get_params()` JSON gives them), its
+    parameters checked (`StepFeatures.check_params`) but not fitted; a one-line
+    `ValueError` naming what is wrong."""
+    estimator = KINDS[kind]()
+    given = dict(params)
+    if isinstance(given.get("grippers"), list):  # JSON has no tuples
+        given["grippers"] = tuple(given["grippers"])
+    estimator.set_params(**given)  # a ValueError for a name the transformer has not
+    estimator.check_params()
+    return estimator
+
+
 def make_estimators(
     kinds: Sequence[str], overrides: Mapping[str, Mapping[str, Any]] | None = None
 ) -> dict[str, StepFeatures]:
     """A fitted transformer per kind, with `overrides[kind]` as its parameters."""
     out: dict[str, StepFeatures] = {}
     for kind in kinds:
-        estimator = KINDS[kind]()
-        params = dict((overrides or {}).get(kind, {}))
-        if "grippers" in params:
-            params["grippers"] = tuple(params["grippers"])
         try:
-            estimator.set_params(**params)
+            estimator = make_estimator(kind, (overrides or {}).get(kind, {}))
             estimator.fit([])
         except ValueError as e:
             raise KnotlogError(f"invalid {kind} parameters: {_one_line(e)}") from e

@@ -7,14 +7,21 @@
 
 Layout, for `grippers=('left', 'right')`: every left block, then every right block. A
 gripper the step has no samples of contributes zeros.
+
+Each class's `_parameter_ranges` is the documented range of its parameters (lengths in
+metres); `fit` refuses a value outside it, and a parameter set whose step would take more
+than `constraints.MAX_STEP_BYTES`, in one line (`analysis.features.constraints`).
 """
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.features.base import StepFeatures, check_grippers, check_positive_int
+from analysis.features.base import StepFeatures
+from analysis.features.constraints import Choices, Integers, Names, Range, Reals
 from analysis.features.normals import estimate_normals
 from analysis.features.samples import StepSample
 from analysis.features.shape_context import ShapeContextBins, point_densities, shape_contexts
@@ -22,12 +29,33 @@ from analysis.features.trajectory import regular_indices, segment_members, traje
 from analysis.features.vfh import N_BINS_F, N_BINS_VP, N_VFH, vfh
 
 POOLINGS = (None, "max", "mean")
+COUNT = Integers(1, 1000)  # T, bins per axis, deltas: 1000 poses is 17 s at 60 Hz
+LENGTH = Reals(1e-6, 10.0)  # radii, in metres: a micrometre to ten times the table
+GRIPPERS = Names(max_count=8, max_length=64)
+# Frames are binned a chunk at a time so that the (frame, point) temporaries of
+# `shape_contexts` (about PAIR_BYTES each, measured) and the frames' histograms stay
+# within WORK_BYTES whatever T, the pooling (every recorded pose) and the cloud's size.
+WORK_BYTES = 64 << 20
+PAIR_BYTES, FRAME_BIN_BYTES = 96, 24
 
 
 class TrajectoryShapeContext(StepFeatures):
     """Per gripper, T shape-context histograms (n_radial x n_elevation x n_azimuth bins)
     of the scene in the tool frame: at T poses at regular times (`pooling=None`), or the
     max / mean over every recorded pose of each of T equal-duration segments."""
+
+    _parameter_ranges: ClassVar[dict[str, Range]] = {
+        "T": COUNT,
+        "r_min": LENGTH,
+        "r_max": LENGTH,  # and r_min < r_max
+        "n_radial": COUNT,
+        "n_elevation": COUNT,
+        "n_azimuth": COUNT,
+        "density_radius": LENGTH,
+        "pooling": Choices(POOLINGS),
+        "grippers": GRIPPERS,
+    }
+    _sizing = ("T", "n_radial", "n_elevation", "n_azimuth", "grippers")
 
     def __init__(
         self,
@@ -53,17 +81,13 @@ class TrajectoryShapeContext(StepFeatures):
         self.grippers = grippers
 
     def _validate_params_(self) -> None:
-        check_positive_int("T", self.T)
-        for name in ("n_radial", "n_elevation", "n_azimuth"):
-            check_positive_int(name, getattr(self, name))
-        if self.pooling not in POOLINGS:
-            raise ValueError(f"pooling must be one of {POOLINGS}, got {self.pooling!r}")
-        if not self.density_radius > 0:
-            raise ValueError(f"density_radius must be > 0, got {self.density_radius!r}")
-        self.grippers_ = check_grippers(self.grippers)
+        self.grippers_ = tuple(self.grippers)
         self.bins_ = ShapeContextBins(
             self.r_min, self.r_max, self.n_radial, self.n_elevation, self.n_azimuth
         )
+
+    def _n_values(self) -> int:
+        return len(self.grippers_) * self.T * self.bins_.n_bins
 
     def _feature_names(self) -> list[str]:
         cells = [
@@ -77,8 +101,9 @@ class TrajectoryShapeContext(StepFeatures):
     def _transform_one(self, sample: StepSample) -> NDArray[np.float64]:
         points = sample.points_in_world
         densities = point_densities(points, self.density_radius)  # once per cloud
-        out = np.zeros((len(self.grippers_), self.T, self.bins_.n_bins))
-        frames, owners, segments = [], [], []  # every gripper's frames in one binning pass
+        n_bins = self.bins_.n_bins
+        out = np.zeros((len(self.grippers_) * self.T, n_bins))  # (gripper, t) rows
+        frames, groups = [], []  # every gripper's frames, binned together
         for g, name in enumerate(self.grippers_):
             traj = sample.trajectory(name)
             if traj is None:
@@ -88,22 +113,21 @@ class TrajectoryShapeContext(StepFeatures):
             else:
                 index, segment = segment_members(traj, self.T)
             frames.append((traj.rotations()[index], traj.positions[index]))
-            owners.append(np.full(len(index), g))
-            segments.append(segment)
+            groups.append(g * self.T + segment)
         if not frames:
             return out.reshape(-1)
         rotations = np.concatenate([f[0] for f in frames])
         origins = np.concatenate([f[1] for f in frames])
-        hist = shape_contexts(points, densities, rotations, origins, self.bins_)
-        group = np.concatenate(owners) * self.T + np.concatenate(segments)  # sorted
-        starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
-        if self.pooling == "max":
-            pooled = np.maximum.reduceat(hist, starts, axis=0)
-        else:  # None (one frame per group) or mean
-            pooled = (
-                np.add.reduceat(hist, starts, axis=0) / np.diff(np.r_[starts, len(group)])[:, None]
-            )
-        out.reshape(-1, self.bins_.n_bins)[group[starts]] = pooled
+        group = np.concatenate(groups)
+        # Pooled frame by frame in frame order (ufunc.at), so the chunks change nothing.
+        pool = np.maximum.at if self.pooling == "max" else np.add.at
+        chunk = max(1, WORK_BYTES // (len(points) * PAIR_BYTES + n_bins * FRAME_BIN_BYTES))
+        for first in range(0, len(group), chunk):
+            part = slice(first, first + chunk)
+            hist = shape_contexts(points, densities, rotations[part], origins[part], self.bins_)
+            pool(out, group[part], hist)
+        if self.pooling == "mean":
+            out /= np.maximum(np.bincount(group, minlength=len(out)), 1)[:, None]
         return out.reshape(-1)
 
 
@@ -142,6 +166,9 @@ class TrajectoryOnly(StepFeatures):
     initial position, in the initial tool frame, and the distance from its initial position
     to the cloud's centroid (3 n_deltas + 1 values)."""
 
+    _parameter_ranges: ClassVar[dict[str, Range]] = {"n_deltas": COUNT, "grippers": GRIPPERS}
+    _sizing = ("n_deltas", "grippers")
+
     def __init__(
         self, *, n_deltas: int = 10, grippers: tuple[str, ...] = ("left", "right")
     ) -> None:
@@ -149,8 +176,10 @@ class TrajectoryOnly(StepFeatures):
         self.grippers = grippers
 
     def _validate_params_(self) -> None:
-        check_positive_int("n_deltas", self.n_deltas)
-        self.grippers_ = check_grippers(self.grippers)
+        self.grippers_ = tuple(self.grippers)
+
+    def _n_values(self) -> int:
+        return len(self.grippers_) * (3 * self.n_deltas + 1)
 
     def _feature_names(self) -> list[str]:
         names = []
@@ -175,6 +204,11 @@ class VFHBaseline(TrajectoryOnly):
     """The paper's baseline: the scene's 308-bin VFH (PCA normals over `normal_radius`,
     oriented towards the camera, which is also the VFH viewpoint), then the trajectory part."""
 
+    _parameter_ranges: ClassVar[dict[str, Range]] = {
+        "normal_radius": LENGTH,
+        **TrajectoryOnly._parameter_ranges,
+    }
+
     def __init__(
         self,
         *,
@@ -185,10 +219,8 @@ class VFHBaseline(TrajectoryOnly):
         self.normal_radius = normal_radius
         super().__init__(n_deltas=n_deltas, grippers=grippers)
 
-    def _validate_params_(self) -> None:
-        if not self.normal_radius > 0:
-            raise ValueError(f"normal_radius must be > 0, got {self.normal_radius!r}")
-        super()._validate_params_()
+    def _n_values(self) -> int:
+        return N_VFH + super()._n_values()
 
     def _feature_names(self) -> list[str]:
         parts = [("f1", N_BINS_F), ("f2", N_BINS_F), ("f3", N_BINS_F), ("f4", N_BINS_F)]
