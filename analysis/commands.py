@@ -14,8 +14,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from analysis.evaluate.settings import PROTOCOLS
-from recorder.cli import PROG, Command, non_negative_int, positive_int
+from analysis.evaluate.settings import (
+    MAX_PERMUTATIONS,
+    MAX_REPEATS,
+    MAX_SEED,
+    MAX_WORKERS,
+    PROTOCOLS,
+)
+from recorder.cli import PROG, Command, int_in, positive_int
 from recorder.progress import add_progress_argument
 
 DEFAULT_LOGDIR = "logs/default"
@@ -203,28 +209,34 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
         help="where report.md, report.json and the figures go (default: <db folder>/report)",
     )
     parser.add_argument(
-        "--seed", type=non_negative_int, default=0, metavar="S", help="splits' seed (default: 0)"
+        "--seed",
+        type=int_in(0, MAX_SEED),
+        default=0,
+        metavar="S",
+        help=f"splits' seed, 0 to {MAX_SEED} (default: 0)",
     )
     parser.add_argument(
         "--repeats",
-        type=positive_int,
+        type=int_in(1, MAX_REPEATS),
         default=4,
         metavar="R",
-        help="repeats of the nested cross-validation's outer 5-fold (default: 4)",
+        help=f"repeats of the nested cross-validation's outer 5-fold, 1 to {MAX_REPEATS} "
+        "(default: 4)",
     )
     parser.add_argument(
         "--permutations",
-        type=positive_int,
+        type=int_in(1, MAX_PERMUTATIONS),
         default=2,
         metavar="P",
-        help="label shuffles of the permutation control (default: 2)",
+        help=f"label shuffles of the permutation control, 1 to {MAX_PERMUTATIONS} (default: 2)",
     )
     parser.add_argument(
         "--workers",
-        type=positive_int,
+        type=int_in(1, MAX_WORKERS),
         default=1,
         metavar="K",
-        help="processes fitting folds; results do not depend on it (default: 1)",
+        help=f"processes fitting folds, 1 to {MAX_WORKERS}; results do not depend on it "
+        "(default: 1)",
     )
     add_progress_argument(parser)
 

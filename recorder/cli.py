@@ -94,6 +94,18 @@ def ip_address(text: str) -> str:
         ) from None
 
 
+def int_in(low: int, high: int) -> Callable[[str], int]:
+    """An argument type: an integer in [low, high]."""
+    return _checked(int, lambda v: low <= v <= high, f"an integer in [{low}, {high}]")
+
+
+def float_in(low: float, high: float) -> Callable[[str], float]:
+    """An argument type: a finite number in [low, high]."""
+    return _checked(
+        float, lambda v: math.isfinite(v) and low <= v <= high, f"a number in [{low:g}, {high:g}]"
+    )
+
+
 # -- the simulator, imported on first use ------------------------------------------------
 
 

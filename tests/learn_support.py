@@ -10,6 +10,8 @@ import duckdb
 import numpy as np
 
 from analysis.features import store
+from analysis.model import modelfile
+from analysis.model.train import Trained, train
 
 CLASSES = ("failure", "make_loop", "open_loop", "straighten")
 
@@ -77,3 +79,14 @@ def add_features(
     )
     con.close()
     return X
+
+
+def trained_model(folder: Path) -> tuple[Path, Trained, Path]:
+    """A 4-class VFH-sized model (two blocks), C chosen by cross-validation, trained on a
+    synthetic index in `folder` and saved there: (index, training, model file)."""
+    db = folder / "index.duckdb"
+    synthetic_index(db, "vfh")
+    result = train(db, "vfh")
+    path = folder / "model.knotlog-model"
+    modelfile.save(result.model, path)
+    return db, result, path

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from index_support import copy_episodes, knotlog
 
-from analysis.model import Prediction, modelfile, predict, predict_episode_file
+from analysis.model import ModelFileError, Prediction, modelfile, predict, predict_episode_file
 from analysis.model.episode import episode_features, read_episode, transformer
 from analysis.model.modelfile import features_params_hash
 from recorder.cli import main
@@ -161,10 +161,12 @@ def test_a_model_whose_parameters_this_knotlog_cannot_use_is_one_line(
         **{**model.__dict__, "params": params, "params_hash": features_params_hash("tsc", params)}
     )
     path = tmp_path / "odd.knotlog-model"
-    modelfile.save(odd, path)
+    with pytest.raises(ModelFileError, match="tsc parameters: T must be an integer in"):
+        modelfile.save(odd, path)  # never written by knotlog, but a file can say anything
+    path.write_bytes(modelfile.to_bytes(odd))
     run = knotlog(capsys, "predict", str(path), str(files[0]))
     assert run.code == 1 and run.err.count("\n") == 1 and "Traceback" not in run.err
-    assert "the model's tsc parameters do not fit this knotlog's transformer" in run.err
+    assert run.err.startswith(f"knotlog: {path}: invalid model file: tsc parameters: T must be")
 
 
 def test_an_unreadable_episode_file_or_both_sources_are_refused(

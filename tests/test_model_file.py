@@ -17,7 +17,7 @@ import duckdb
 import numpy as np
 import pytest
 from index_support import knotlog
-from learn_support import CLASSES, synthetic_index
+from learn_support import CLASSES, synthetic_index, trained_model
 
 from analysis.features import store
 from analysis.learn.dataset import blocks_of
@@ -30,14 +30,7 @@ from recorder.exceptions import KnotlogError
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Trained, Path]:
-    """A 4-class VFH-sized model (two blocks), C chosen by cross-validation, saved."""
-    folder = tmp_path_factory.mktemp("model")
-    db = folder / "index.duckdb"
-    synthetic_index(db, "vfh")
-    result = train(db, "vfh")
-    path = folder / "model.knotlog-model"
-    modelfile.save(result.model, path)
-    return db, result, path
+    return trained_model(tmp_path_factory.mktemp("model"))
 
 
 def test_a_loaded_model_predicts_exactly_what_the_fitted_pipeline_predicts(
@@ -320,7 +313,7 @@ def test_train_refuses_an_index_without_the_features(
     assert run.code == 1 and run.err.count("\n") == 1
     assert "knotlog features --db" in run.err and "--kind tsc" in run.err
     bad = knotlog(capsys, "train", "--db", str(db), "--C", "0")
-    assert bad.code == 2 and "expected auto or a number > 0" in bad.err
+    assert bad.code == 2 and "expected auto or a number in [1e-07, 1000]" in bad.err
 
 
 def test_predict_db_writes_the_predictions_table_replacing_its_own_rows(

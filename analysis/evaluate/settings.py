@@ -29,6 +29,15 @@ PAPER_TABLE_1: dict[tuple[str, float], tuple[float, float, float]] = {
     ("loocv", 0.01): (68.4, 18.8, 18.8),
 }
 
+# What `knotlog train` and `knotlog evaluate` accept; outside these a run means nothing
+# or does not end. C: the grid's span and a decade either side (LIBSVM's solver slows as
+# C grows, near a hard margin on overlapping classes: 208 s at C = 100 on 600 noisy steps).
+C_RANGE = (1e-7, 1e3)
+MAX_SEED = 2**32 - 1  # scikit-learn's random_state (numpy's legacy seeding) takes no more
+MAX_REPEATS = 100  # outer repeats of the nested cross-validation, 5 fits of the grid each
+MAX_PERMUTATIONS = 100  # each is one more outer repeat
+MAX_WORKERS = 256  # processes; results do not depend on them
+
 
 @dataclass(frozen=True)
 class EvaluationSettings:

@@ -5,14 +5,15 @@ feature code load when a command runs."""
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
 
 from analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
 from analysis.commands import add_db_argument
-from recorder.cli import PROG, Command, non_negative_int
+from analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
+from recorder.cli import PROG, Command, float_in, int_in
+from recorder.exceptions import KnotlogError
 
 KINDS = ("tsc", "vfh", "traj", "tsc_max")
 MODEL_SUFFIX = ".knotlog-model"
@@ -26,12 +27,12 @@ def _c_value(text: str) -> float | None:
     if text == "auto":
         return None
     try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value) or value <= 0:
-        raise argparse.ArgumentTypeError(f"expected auto or a number > 0, got {text!r}")
-    return value
+        return float_in(*C_RANGE)(text)
+    except argparse.ArgumentTypeError:
+        low, high = C_RANGE
+        raise argparse.ArgumentTypeError(
+            f"expected auto or a number in [{low:g}, {high:g}], got {text!r}"
+        ) from None
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,15 +48,15 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         type=_c_value,
         default=None,
         metavar="auto|VALUE",
-        help="the SVM's C; auto (default): chosen by stratified 5-fold cross-validation "
-        "over the evaluation's grid",
+        help=f"the SVM's C, {C_RANGE[0]:g} to {C_RANGE[1]:g}; auto (default): chosen by "
+        "stratified 5-fold cross-validation over the evaluation's grid",
     )
     parser.add_argument(
         "--seed",
-        type=non_negative_int,
+        type=int_in(0, MAX_SEED),
         default=0,
         metavar="S",
-        help="folds' shuffle seed (default: 0)",
+        help=f"folds' shuffle seed, 0 to {MAX_SEED} (default: 0)",
     )
     parser.add_argument(
         "--out",
@@ -66,7 +67,6 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from analysis.evaluate.settings import EvaluationSettings
     from analysis.model import modelfile
     from analysis.model.train import train
 
@@ -74,6 +74,8 @@ def run_train(args: argparse.Namespace) -> int:
     db_path: Path = args.db
     kind: str = args.features
     out: Path = args.out or default_model_path(db_path, kind)
+    if out.is_dir():  # found before the training, not after it
+        raise KnotlogError(f"--out {out}: is a folder; give the model file's name")
     trained = train(db_path, kind, args.C, EvaluationSettings(seed=args.seed))
     model = trained.model
     digest = modelfile.save(model, out)

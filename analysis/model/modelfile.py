@@ -11,12 +11,18 @@ Members (all little-endian, C order):
 - `intercept`, float64 (n_pairs,): one-vs-one intercepts;
 - `platt`, float64 (n_pairs, 2): each pair's sigmoid (A, B) for the confidence.
 
-Loading reads the file once, checks that the zip holds exactly these members, reads each
-member's `.npy` header (dtype and shape) before any data and refuses object dtypes, then
-loads with `np.load(..., allow_pickle=False)` and validates every header field and every
-array's shape against the header. Anything wrong is one `ModelFileError` line. Writing is
-atomic (a temporary file in the same folder, fsync, rename) and deterministic (fixed zip
-timestamps), so the same model gives the same bytes and the same hash.
+Loading reads the file once (refused unread above `archive.MAX_MODEL_BYTES`), checks the
+zip's directory and every member's flags, method and declared sizes against the file's
+size and the caps (`analysis.model.archive`) and that the zip holds exactly these members,
+reads each member's `.npy` header (dtype and shape) before any data and refuses object
+dtypes and shapes the member cannot hold, checks the header JSON (its fields, and the
+sizes they imply against the same cap) before any array is inflated, then loads with
+`np.load(..., allow_pickle=False)` and validates every array's shape against the header
+and the transformer parameters against their ranges (`analysis.features.constraints`).
+Anything wrong, including any zip, deflate or JSON failure, is one `ModelFileError` line
+naming the file. Writing is atomic (a temporary file in the same folder, fsync, rename)
+and deterministic (fixed zip timestamps), so the same model gives the same bytes and the
+same hash; a failed write is one line and leaves no temporary.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import json
 import math
 import os
 import re
+import struct
 import tempfile
 import zipfile
 import zlib
@@ -38,13 +45,20 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.model.archive import (
+    MAX_MODEL_BYTES,
+    check_directory,
+    check_members,
+    read_model_bytes,
+)
 from analysis.model.errors import ModelFileError
+from recorder.exceptions import KnotlogError
 
 FORMAT = "knotlog-model"
 FORMAT_VERSION = 1
 SUFFIX = ".knotlog-model"
 MAX_HEADER_BYTES = 1 << 20
-MAX_VALUES = 1 << 28  # coefficients a model may hold (2 GiB of float64)
+MAX_VALUES = MAX_MODEL_BYTES // 8  # float64 values a model's arrays may hold in all
 KINDS = ("tsc", "vfh", "traj", "tsc_max")
 MEMBERS = ("header", "scale", "coef", "intercept", "platt")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
@@ -132,22 +146,34 @@ def to_bytes(model: Model) -> bytes:
 
 
 def save(model: Model, path: Path) -> str:
-    """Write the model to `path` atomically; its SHA-256."""
+    """Write the model to `path` atomically (a temporary file in the same folder, fsync,
+    rename, fsync of the folder); its SHA-256. A failed write leaves no temporary and is
+    one `KnotlogError` line."""
     data = to_bytes(model)
     validate(model)  # never write what `load` would refuse
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise KnotlogError(f"{path}: cannot write the model file: {e.strerror or e}") from e
     umask = os.umask(0)
     os.umask(umask)
     try:
-        os.fchmod(fd, 0o666 & ~umask)  # as an ordinary new file, not mkstemp's 0600
         with os.fdopen(fd, "wb") as out:
+            os.fchmod(out.fileno(), 0o666 & ~umask)  # as an ordinary new file, not 0600
             out.write(data)
             out.flush()
             os.fsync(out.fileno())
         os.replace(temp, path)
-    except BaseException:
+        folder = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(folder)  # the rename itself survives a crash
+        finally:
+            os.close(folder)
+    except BaseException as e:
         Path(temp).unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise KnotlogError(f"{path}: cannot write the model file: {e.strerror or e}") from e
         raise
     return hashlib.sha256(data).hexdigest()
 
@@ -177,25 +203,34 @@ def _expected(header: dict[str, Any]) -> dict[str, tuple[str, tuple[int, ...]]]:
 
 def load(path: Path) -> Model:
     """The model in `path`; a one-line `ModelFileError` for anything else."""
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise ModelFileError(path, "no such model file") from None
-    except OSError as e:
-        raise ModelFileError(path, f"cannot read: {e.strerror or e}") from e
-    return from_bytes(data, path)
+    return from_bytes(read_model_bytes(path), path)
 
 
 def from_bytes(data: bytes, path: Path | str = "<model>") -> Model:
     if not data.startswith(b"PK\x03\x04"):
         raise ModelFileError(path, f"not a knotlog model file (expected a {SUFFIX} file)")
+    check_directory(data, path)
     try:
         header, arrays = _read(data, path)
     except ModelFileError:
         raise
     except zipfile.BadZipFile as e:
         raise ModelFileError(path, f"damaged model file (cut short or corrupt: {e})") from e
-    except (OSError, ValueError, EOFError, KeyError, zlib.error) as e:
+    # What zipfile, zlib, numpy's .npy reader and json raise on bytes they cannot read
+    # (RuntimeError covers an encrypted member, NotImplementedError a method, and
+    # RecursionError deep nesting: each is checked for first, this is the backstop).
+    except (
+        OSError,
+        ValueError,
+        EOFError,
+        KeyError,
+        IndexError,
+        zlib.error,
+        struct.error,
+        RuntimeError,
+        OverflowError,
+        zipfile.LargeZipFile,
+    ) as e:
         why = " ".join(str(e).split()) or type(e).__name__
         raise ModelFileError(path, f"damaged model file ({why})") from e
     model = _model(header, arrays, path)
@@ -214,6 +249,7 @@ def _read(data: bytes, path: Path | str) -> tuple[dict[str, Any], dict[str, NDAr
                 f"not a knotlog model file (members {', '.join(names) or 'none'}, "
                 f"expected {', '.join(want)})",
             )
+        check_members(archive, len(data), path)
         declared = {}
         for name in MEMBERS:
             with archive.open(f"{name}.npy") as member:
@@ -221,6 +257,10 @@ def _read(data: bytes, path: Path | str) -> tuple[dict[str, Any], dict[str, NDAr
             if dtype.hasobject:
                 raise ModelFileError(
                     path, f"member {name} holds Python objects (a pickle); refused"
+                )
+            if math.prod(shape) * dtype.itemsize > archive.getinfo(f"{name}.npy").file_size:
+                raise ModelFileError(
+                    path, f"damaged model file (member {name} is too small for {shape})"
                 )
             declared[name] = (dtype.str, tuple(shape), fortran)
     kind, shape, fortran = declared["header"]
@@ -233,6 +273,10 @@ def _read(data: bytes, path: Path | str) -> tuple[dict[str, Any], dict[str, NDAr
             header = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             raise ModelFileError(path, f"damaged model file (header is not JSON: {e})") from e
+        except RecursionError as e:
+            raise ModelFileError(
+                path, "damaged model file (header is not JSON: nested too deeply)"
+            ) from e
         _check_header(header, path)
         for name, (want_dtype, want_shape) in _expected(header).items():
             got = declared[name]
@@ -283,8 +327,14 @@ def _check_header(header: Any, path: Path | str) -> None:
         raise _fail(path, "classes are not all text")
     if len(classes) < 2 or sorted(set(classes)) != classes:
         raise _fail(path, "classes must be at least two distinct labels, sorted")
-    if d <= 0 or d * len(classes) ** 2 > MAX_VALUES:
-        raise _fail(path, f"{d} features for {len(classes)} classes")
+    n_pairs = len(classes) * (len(classes) - 1) // 2
+    n_values = d + n_pairs * d + 3 * n_pairs  # scale, coef, intercept, platt
+    if d <= 0 or n_values > MAX_VALUES:
+        raise _fail(
+            path,
+            f"{d} features for {len(classes)} classes make {n_values:,} values, "
+            f"more than the {MAX_VALUES:,} a model may hold",
+        )
     blocks = _typed(header, "blocks", list, path)
     for b in blocks:
         if not isinstance(b, dict) or set(b) != {"name", "start", "stop"}:
@@ -321,8 +371,20 @@ def _model(header: dict[str, Any], arrays: dict[str, NDArray[Any]], path: Path |
     )
 
 
+def _check_params(kind: str, params: dict[str, Any], path: Path | str) -> None:
+    """The transformer parameters within their ranges and memory limit, before any
+    transformer is built from them (which `analysis.model.episode.transformer` does)."""
+    from analysis.features.store import make_estimator  # the feature code: heavy
+
+    try:
+        make_estimator(kind, params)
+    except (ValueError, TypeError) as e:
+        raise _fail(path, f"{kind} parameters: {' '.join(str(e).split())}") from e
+
+
 def validate(model: Model, path: Path | str = "<model>") -> None:
-    """Consistency of a model's fields with each other (shapes, tiling, finiteness)."""
+    """Consistency of a model's fields with each other (shapes, tiling, finiteness), and
+    its transformer parameters within their ranges."""
     d, n_pairs = model.n_features, model.n_pairs
     shapes = {
         "scale": (model.scale.shape, (d,)),
@@ -337,6 +399,7 @@ def validate(model: Model, path: Path | str = "<model>") -> None:
         raise _fail(path, f"unknown feature kind {model.kind!r}")
     if features_params_hash(model.kind, model.params) != model.params_hash:
         raise _fail(path, "params_hash does not match the params")
+    _check_params(model.kind, model.params, path)
     ranges = sorted((b.start, b.stop) for b in model.blocks)
     if (
         not ranges
