@@ -63,6 +63,7 @@ lint:
     {{venv}}/bin/mypy recorder analysis schemas
 
 # Benchmarks: print side-by-side tables; those that write bench/results/ make docs/performance.md.
+# tests/test_bench_smoke.py runs each at a tiny size, so this recipe keeps working.
 bench:
     {{py}} -m bench.simulation
     {{py}} -m bench.logging

@@ -10,11 +10,13 @@ features (`SVC(kernel="linear")` on 39,600 TSC values per step) instead of their
 coordinates (analysis.learn.span), which give the same decisions. The large dataset is
 `just study`'s (logs/study) when it is there and `--synthetic` is not given, else 3,000
 synthetic steps; its rows are timed on a sample of their splits and scaled to all.
+`--db FILE` takes another featurised index for the default dataset's rows, and
+`--large-steps N` another size of synthetic data (the smoke test's, tests/test_bench_smoke.py).
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 from pathlib import Path
 from typing import Any
@@ -60,11 +62,11 @@ def _fits_s(
     return time.perf_counter() - started
 
 
-def bench_default() -> None:
-    if not DEFAULT_DB.is_file():
-        print(f"{DEFAULT_DB} is missing: run `just demo` first; default-dataset rows skipped.\n")
+def bench_default(db: Path) -> None:
+    if not db.is_file():
+        print(f"{db} is missing: run `just demo` first; default-dataset rows skipped.\n")
         return
-    data = dataset.load(DEFAULT_DB, ("tsc", "vfh"))
+    data = dataset.load(db, ("tsc", "vfh"))
     started = time.perf_counter()
     sets = prepare(data, ("tsc", "vfh"))
     prepare_s = time.perf_counter() - started
@@ -118,19 +120,21 @@ def _synthetic(n: int, seed: int) -> tuple[dict[str, Prepared], NDArray[np.str_]
     return sets, y
 
 
-def bench_large() -> None:
+def bench_large(*, synthetic: bool, n_synthetic: int) -> None:
     started = time.perf_counter()
-    if STUDY_DB.is_file() and "--synthetic" not in sys.argv:
+    if STUDY_DB.is_file() and not synthetic:
         data = dataset.load(STUDY_DB, ("tsc", "vfh"))
         sets, y, what = prepare(data, ("tsc", "vfh")), data.labels, "steps of logs/study"
     else:
-        sets, y = _synthetic(LARGE_STEPS, 0)
-        what = "synthetic steps (no logs/study: `just study` records real ones)"
+        sets, y = _synthetic(n_synthetic, 0)
+        why = "--synthetic" if synthetic else "no logs/study: `just study` records real ones"
+        what = f"synthetic steps ({why})"
     prepare_s = time.perf_counter() - started
     n = len(y)
     ninety_ten = paper.ninety_ten_splits(n, 0)
     loocv = paper.loocv_splits(n)
-    sample = [loocv[i] for i in np.linspace(0, n - 1, LOOCV_SAMPLE).astype(int)]
+    n_loocv = min(LOOCV_SAMPLE, n)
+    sample = [loocv[i] for i in np.linspace(0, n - 1, n_loocv).astype(int)]
     print(f"Paper protocol, TSC and VFH, {n:,} {what}\n")
     print(_row(["part", "fits", "seconds", "how"]))
     print(_row(["---", "---:", "---:", "---"]))
@@ -143,19 +147,46 @@ def bench_large() -> None:
         print(_row([f"90-10, C = {C:g}", f"{2 * len(ninety_ten)}", f"{seconds:.0f}",
                     f"{2 * len(timed)} fits timed, scaled"]))  # fmt: skip
     for C in PAPER_LOOCV_C:
-        seconds = sum(_fits_s(sets[k], y, sample, C) for k in sets) * n / LOOCV_SAMPLE
+        seconds = sum(_fits_s(sets[k], y, sample, C) for k in sets) * n / n_loocv
         total += seconds
         print(_row([f"LOOCV, C = {C:g}", f"{2 * n:,}", f"{seconds:.0f}",
-                    f"{2 * LOOCV_SAMPLE} folds timed, scaled"]))  # fmt: skip
+                    f"{2 * n_loocv} folds timed, scaled"]))  # fmt: skip
     print(_row(["full protocol", "", f"{total:.0f}", f"{total / 60:.1f} min"]))
     print()
 
 
-def main() -> None:
-    bench_default()
-    if "--skip-large" not in sys.argv:
-        bench_large()
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.evaluate", description=__doc__)
+    parser.add_argument(
+        "--db",
+        type=Path,
+        default=DEFAULT_DB,
+        metavar="FILE",
+        help="the default dataset's index (default: logs/default/index.duckdb)",
+    )
+    parser.add_argument("--skip-large", action="store_true", help="only the default dataset")
+    parser.add_argument(
+        "--synthetic",
+        action="store_true",
+        help="synthetic large dataset even when logs/study exists",
+    )
+    parser.add_argument(
+        "--large-steps",
+        type=int,
+        default=LARGE_STEPS,
+        metavar="N",
+        help=f"synthetic steps (default: {LARGE_STEPS:,})",
+    )
+    args = parser.parse_args(argv)
+    if args.large_steps < 10:
+        parser.error(
+            f"--large-steps must be at least 10 (one 90-10 test step), got {args.large_steps}"
+        )
+    bench_default(args.db)
+    if not args.skip_large:
+        bench_large(synthetic=args.synthetic, n_synthetic=args.large_steps)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -11,10 +11,13 @@ temporary folder, copied to 12 files (36 steps at most), indexed with and withou
 `--clouds`; each case is a fresh index's features computed by one `knotlog features`
 process, timed whole (start-up and imports included) and as the command reports it
 (loading, computing and writing), then a second run that finds nothing to compute.
+`--steps`, `--repeats`, `--points`, `--source`, `--files` and `--cases` shrink it for the
+smoke test (tests/test_bench_smoke.py).
 """
 
 from __future__ import annotations
 
+import argparse
 import re
 import shutil
 import statistics
@@ -43,9 +46,10 @@ TSC_TARGET_MS = 10.0
 COMMAND_FILES = 12
 N_STEPS = 40
 REPEATS = 5
+VFH_POINTS = 50_000
 
 
-def _median_s(run: Callable[[], object], repeats: int = REPEATS) -> float:
+def _median_s(run: Callable[[], object], repeats: int) -> float:
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
@@ -54,19 +58,22 @@ def _median_s(run: Callable[[], object], repeats: int = REPEATS) -> float:
     return statistics.median(times)
 
 
-def per_step_ms(estimator: StepFeatures, n_points: int = 1000) -> float:
-    steps = [synthetic_step(seed, seed % 3, n_points) for seed in range(N_STEPS)]
+def per_step_ms(estimator: StepFeatures, n_steps: int, repeats: int, n_points: int = 1000) -> float:
+    steps = [synthetic_step(seed, seed % 3, n_points) for seed in range(n_steps)]
     estimator.fit(steps)
     estimator.transform(steps[:2])  # warm up (imports, caches)
-    return 1e3 * _median_s(lambda: estimator.transform(steps)) / N_STEPS
+    return 1e3 * _median_s(lambda: estimator.transform(steps), repeats) / n_steps
 
 
 def _row(cells: list[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def bench_steps() -> None:
-    print("Features per step (1,000-point cloud, both grippers, median of 5 runs of 40 steps)\n")
+def bench_steps(n_steps: int, repeats: int) -> None:
+    print(
+        "Features per step (1,000-point cloud, both grippers, "
+        f"median of {repeats} runs of {n_steps} steps)\n"
+    )
     print(_row(["feature set", "output size", "ms / step", "target"]))
     print(_row(["---", "---:", "---:", "---"]))
     cases: list[tuple[str, StepFeatures, str]] = [
@@ -77,25 +84,25 @@ def bench_steps() -> None:
         ("trajectory only", TrajectoryOnly(), ""),
     ]
     for name, estimator, target in cases:
-        ms = per_step_ms(estimator)
+        ms = per_step_ms(estimator, n_steps, repeats)
         verdict = f"{target} ({'met' if ms <= TSC_TARGET_MS else 'MISSED'})" if target else ""
         print(_row([name, f"{estimator.n_features_out_:,}", f"{ms:.2f}", verdict]))
     print()
 
 
-def bench_vfh(n_points: int = 50_000) -> None:
+def bench_vfh(n_points: int, repeats: int) -> None:
     cloud = rope_cloud(np.random.default_rng(0), n_points)
     camera = np.zeros(3)  # PCL's tool always uses the viewpoint (0, 0, 0)
     normals = estimate_normals(cloud, 0.012, camera).astype(np.float32)
-    ours_s = _median_s(lambda: vfh(cloud, normals, camera))
-    print(f"VFH on the same {n_points:,}-point cloud (median of {REPEATS})\n")
+    ours_s = _median_s(lambda: vfh(cloud, normals, camera), repeats)
+    print(f"VFH on the same {n_points:,}-point cloud (median of {repeats})\n")
     print(_row(["implementation", "ms", "PCL process / this"]))
     print(_row(["---", "---:", "---:"]))
     if vfh_tool() is None:
         print(_row(["analysis.features.vfh (numpy)", f"{1e3 * ours_s:.1f}", "-"]))
         print("\npcl_vfh_estimation is not installed (Debian pcl-tools): no comparison.")
         return
-    runs = [pcl_vfh(cloud, normals) for _ in range(REPEATS)]
+    runs = [pcl_vfh(cloud, normals) for _ in range(repeats)]
     pcl_s = statistics.median(run.wall_s for run in runs)
     equal = np.allclose(runs[0].values, vfh(cloud, normals, camera), rtol=0, atol=1e-3)
     print(_row(["analysis.features.vfh (numpy, in process)", f"{1e3 * ours_s:.1f}", "1.00"]))
@@ -121,19 +128,21 @@ def _knotlog(*args: str) -> str:
     return done.stdout
 
 
-def _indexed(sources: list[Path], folder: Path, clouds: bool) -> Path:
+def _indexed(sources: list[Path], folder: Path, clouds: bool, n_files: int) -> Path:
     folder.mkdir(parents=True)
-    for i in range(COMMAND_FILES):
+    for i in range(n_files):
         shutil.copyfile(sources[i % len(sources)], folder / f"episode-{i}.mcap")
     _knotlog("index", str(folder), *(["--clouds"] if clouds else []))
     return folder / "index.duckdb"
 
 
-def bench_command() -> None:
+def bench_command(source: Path | None, n_files: int, n_cases: int | None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        _knotlog("record", "--out", str(root / "src"), "--episodes", "3", "--max-steps", "3")
-        sources = sorted((root / "src").glob("episode-*.mcap"))
+        if source is None:
+            source = root / "src"
+            _knotlog("record", "--out", str(source), "--episodes", "3", "--max-steps", "3")
+        sources = sorted(source.glob("episode-*.mcap"))
         cases = [
             ("tsc", 1, False),
             ("vfh", 1, False),
@@ -141,11 +150,11 @@ def bench_command() -> None:
             ("tsc,vfh,traj", 1, False),
             ("tsc,vfh,traj", 2, False),
             ("tsc,vfh,traj", 1, True),
-        ]
+        ][:n_cases]
         n_steps = 0
         lines = []
         for n, (kinds, workers, clouds) in enumerate(cases):
-            db = _indexed(sources, root / f"case{n}", clouds)
+            db = _indexed(sources, root / f"case{n}", clouds, n_files)
             args = ("features", "--db", str(db), "--kind", kinds, "--workers", str(workers))
             start = time.perf_counter()
             out = _knotlog(*args)
@@ -159,7 +168,7 @@ def bench_command() -> None:
             source = "index clouds table" if clouds else "MCAP files"
             cells = [kinds, str(workers), source, f"{wall_s:.2f}", f"{n_steps / wall_s:.1f}"]
             lines.append(_row([*cells, reported, f"{again_s:.2f}"]))
-    print(f"`knotlog features` on {COMMAND_FILES} recorded episodes ({n_steps} steps)\n")
+    print(f"`knotlog features` on {n_files} recorded episodes ({n_steps} steps)\n")
     print(_row(["--kind", "--workers", "clouds from", "process s", "steps/s (process)",
                 "steps/s (command)", "re-run s (0 computed)"]))  # fmt: skip
     print(_row(["---", "---:", "---", "---:", "---:", "---:", "---:"]))
@@ -167,11 +176,34 @@ def bench_command() -> None:
     print()
 
 
-def main() -> None:
-    bench_steps()
-    bench_vfh()
-    bench_command()
+# Sizes, each a positive count: (option, default, what it counts); None: all of them.
+SIZES = (
+    ("--steps", N_STEPS, "synthetic steps per timing"),
+    ("--repeats", REPEATS, "timed runs, of which the median"),
+    ("--points", VFH_POINTS, "points of the VFH comparison's cloud"),
+    ("--files", COMMAND_FILES, "copies indexed per `knotlog features` case"),
+    ("--cases", None, "the first N of the 6 `knotlog features` cases"),
+)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.features", description=__doc__)
+    for option, default, what in SIZES:
+        shown = "all" if default is None else f"{default:,}"
+        parser.add_argument(option, type=int, default=default, metavar="N",
+                            help=f"{what} (default: {shown})")  # fmt: skip
+    parser.add_argument("--source", type=Path, metavar="DIR",
+                        help="episode files to copy (default: 3 recorded now)")  # fmt: skip
+    args = parser.parse_args(argv)
+    for option, _, _ in SIZES:
+        value = getattr(args, option[2:])
+        if value is not None and value <= 0:
+            parser.error(f"{option} must be positive, got {value}")
+    bench_steps(args.steps, args.repeats)
+    bench_vfh(args.points, args.repeats)
+    bench_command(args.source, args.files, args.cases)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

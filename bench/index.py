@@ -9,7 +9,8 @@ protobuf (`mcap_protobuf`'s decoder), and `knotlog index` of the same files into
 database (no `--clouds`, one process). Reports episodes/s, MB/s, and index time / decode time (wall
 and CPU; target <= 0.2), the re-run over unchanged files, and the indexer's peak memory
 at 100 files and at N, each in a fresh process (max RSS, and tracemalloc's peak of
-Python allocations). Both sides' modules are imported before the timed runs.
+Python allocations). Both sides' modules are imported before the timed runs. The smoke
+test runs it on three files (`--source DIR --files 3 --repeats 1`).
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             sources = record_sources(work / "recorded")
         files = make_copies(sources, work / "many", args.files)
-        make_copies(sources, work / "hundred", 100)
+        small = min(100, args.files)  # the smaller memory figure: 100 files, or all
+        make_copies(sources, work / "hundred", small)
         size = sum(p.stat().st_size for p in files)
         _import_both()
         decode, indexed = [], []
@@ -202,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
         f"index / decode: {two_workers[0] / dec_wall:.3f} (2 processes read files)",
     )
     table.add_row("re-run, all unchanged: wall s", f"{rerun[0]:.2f}", "reads and hashes every file")
-    for n, mem in ((100, mem_small), (len(files), mem_large)):
+    for n, mem in ((small, mem_small), (len(files), mem_large)):
         table.add_row(
             f"peak memory at {n} files, MB",
             f"{mem['rss_mb']:.0f}",

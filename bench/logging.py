@@ -4,7 +4,8 @@ Runs `knotlog simulate` and `knotlog record --workers 1` on the same seed and st
 target side by side, alternating them `--repeats` times (the machine's load drifts),
 and reports wall times, their ratio (target <= 1.10) and the MB/s written. Then times
 the writer alone, in-process, on one episode's steps kept in memory: per step, and MB/s,
-with and without images.
+with and without images. `--max-steps N` cuts every episode after N steps (the smoke
+test's tiny size, tests/test_bench_smoke.py).
 """
 
 from __future__ import annotations
@@ -38,10 +39,12 @@ def _run(args: list[str]) -> float:
 
 
 def side_by_side(
-    steps: int, seed: int, repeats: int, out: Path
+    steps: int, seed: int, repeats: int, out: Path, *, max_steps: int | None
 ) -> tuple[list[float], list[float], int]:
     """(simulate wall s per repeat, record wall s per repeat, bytes recorded)."""
     common = ["--steps", str(steps), "--seed", str(seed), "--progress", "never"]
+    if max_steps is not None:
+        common += ["--max-steps", str(max_steps)]
     simulate, record = [], []
     for _ in range(repeats):
         simulate.append(_run(["simulate", *common, "--format", "jsonl"]))
@@ -50,7 +53,9 @@ def side_by_side(
     return simulate, record, size
 
 
-def writer_alone(seed: int, out: Path) -> list[tuple[str, int, float, int]]:
+def writer_alone(
+    seed: int, out: Path, *, max_steps: int | None
+) -> list[tuple[str, int, float, int]]:
     """(variant, steps, seconds, bytes): one episode simulated, then written from memory."""
     from recorder.cli import simulator_import
 
@@ -60,7 +65,7 @@ def writer_alone(seed: int, out: Path) -> list[tuple[str, int, float, int]]:
         from recorder.log.writer import EpisodeWriter
         from recorder.records import EpisodeSettings
 
-    settings = EpisodeSettings()
+    settings = EpisodeSettings() if max_steps is None else EpisodeSettings(max_steps=max_steps)
     start = time.perf_counter()
     records = list(run_episode(episode_seed(seed, 0), settings, images=True))
     rows = [("simulation", len(records), time.perf_counter() - start, 0)]
@@ -126,13 +131,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=30, metavar="N", help="default: 30")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="default: 0")
     parser.add_argument("--repeats", type=int, default=3, metavar="R", help="default: 3")
+    parser.add_argument("--max-steps", type=int, metavar="N", help="cut each episode after N")
     args = parser.parse_args(argv)
-    if args.steps <= 0 or args.repeats <= 0:
-        parser.error("--steps and --repeats must be positive")
+    if min(args.steps, args.repeats, 1 if args.max_steps is None else args.max_steps) <= 0:
+        parser.error("--steps, --repeats and --max-steps must be positive")
     out = Path(tempfile.mkdtemp(prefix="knotlog-bench-"))
     try:
-        simulate, record, size = side_by_side(args.steps, args.seed, args.repeats, out / "logs")
-        writer = writer_alone(args.seed, out)
+        simulate, record, size = side_by_side(
+            args.steps, args.seed, args.repeats, out / "logs", max_steps=args.max_steps
+        )
+        writer = writer_alone(args.seed, out, max_steps=args.max_steps)
     finally:
         shutil.rmtree(out, ignore_errors=True)
     Console().print(report(args.steps, simulate, record, size, writer))

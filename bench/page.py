@@ -1,11 +1,15 @@
 """Write docs/performance.md from bench/results/*.json: `python -m bench.page`.
 
 One section per benchmark that has written results (`bench.results.write`): what was
-measured, on which machine and versions, when, at which commit, and the figures."""
+measured, on which machine and versions, when, at which commit, and the figures. The page
+is rewritten up to MANUAL_MARKER; what follows it (figures measured by hand, before a
+benchmark wrote results, each with its command) is kept as it is."""
 
 from __future__ import annotations
 
+import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 from bench.results import RESULTS
@@ -18,6 +22,7 @@ Made by `python -m bench.page` from the machine-readable results the benchmarks 
 same run, so the ratios are the figures to compare across machines; absolute times depend
 on the machine and its load, both recorded with each result.
 """
+MANUAL_MARKER = "<!-- bench.page writes everything above this line; it keeps what follows. -->"
 
 
 def _value(row: dict[str, Any]) -> str:
@@ -53,11 +58,23 @@ def section(record: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main() -> int:
-    records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob("*.json"))]
-    PAGE.parent.mkdir(exist_ok=True)
-    PAGE.write_text(INTRO + "".join("\n" + section(r) for r in records))
-    print(f"wrote {PAGE} ({len(records)} benchmarks)")
+def page(records: list[dict[str, Any]], old: str) -> str:
+    """The page's text: the generated sections, then `old`'s part from MANUAL_MARKER on."""
+    generated = INTRO + "".join("\n" + section(r) for r in records)
+    at = old.find(MANUAL_MARKER)
+    return generated + ("\n" + old[at:] if at >= 0 else "")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.page", description=__doc__)
+    parser.add_argument("--results", type=Path, default=RESULTS, metavar="DIR")
+    parser.add_argument("--page", type=Path, default=PAGE, metavar="FILE")
+    args = parser.parse_args(argv)
+    records = [json.loads(p.read_text()) for p in sorted(args.results.glob("*.json"))]
+    old = args.page.read_text() if args.page.is_file() else ""
+    args.page.parent.mkdir(parents=True, exist_ok=True)
+    args.page.write_text(page(records, old))
+    print(f"wrote {args.page} ({len(records)} benchmarks)")
     return 0
 
 

@@ -50,10 +50,12 @@ def commit() -> str:
         return "unknown"
 
 
-def write(name: str, rows: list[dict[str, Any]], *, command: str) -> Path:
-    """Write `rows` (each {"quantity", "value", "unit", ...}) with their context."""
-    RESULTS.mkdir(exist_ok=True)
-    path = RESULTS / f"{name}.json"
+def write(name: str, rows: list[dict[str, Any]], *, command: str, folder: Path = RESULTS) -> Path:
+    """Write `rows` (each {"quantity", "value", "unit", ...}) with their context to
+    `folder/<name>.json` (a smoke run passes a scratch folder, so bench/results keeps the
+    full-size figures)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.json"
     record = {
         "benchmark": name,
         "command": command,

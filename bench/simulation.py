@@ -5,7 +5,8 @@ processing, perception (rope estimation) and the policy's own work (its memory, 
 the primitive, planning) by wrapping the functions `recorder.episode` calls; then times
 raw pybullet stepping of the same world, and prints both side by side. Times are
 exclusive: a timed call made inside another timed call counts only once. Writes
-bench/results/simulation.json (`bench.results`).
+bench/results/simulation.json (`bench.results`; `--results DIR` writes there instead).
+`--max-steps` and `--raw-ticks` shrink it for the smoke test (tests/test_bench_smoke.py).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import importlib
 import sys
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import ParamSpec, TypeVar
 
 from rich.console import Console
@@ -140,27 +142,30 @@ def raw_physics(ticks: int = RAW_TICKS) -> tuple[float, float]:
         return wall_s, ticks * world.physics.time_step_ns * 1e-9
 
 
-def run_episodes(n_steps: int, timers: Timers) -> tuple[int, float]:
-    """(steps, wall s) of the default episodes from seed 0 until they hold `n_steps`."""
+def run_episodes(n_steps: int, timers: Timers, *, max_steps: int | None) -> tuple[int, float]:
+    """(steps, wall s) of the default episodes from seed 0 until they hold `n_steps`
+    (each cut after `max_steps`, when given)."""
     from recorder import episode
     from recorder.records import EpisodeSettings
 
+    settings = EpisodeSettings() if max_steps is None else EpisodeSettings(max_steps=max_steps)
     steps = 0
     start = time.perf_counter()
     with instrumented(timers):
-        for _, records in episode.iter_episodes(0, EpisodeSettings(), steps=n_steps, episodes=None):
+        for _, records in episode.iter_episodes(0, settings, steps=n_steps, episodes=None):
             steps += sum(1 for _ in records)
     return steps, time.perf_counter() - start
 
 
-def report(steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim_s: float) -> Table:
+def report(steps: int, wall_s: float, timers: Timers, raw: tuple[int, float, float]) -> Table:
+    raw_ticks, raw_wall_s, raw_sim_s = raw
     raw_rt = raw_sim_s / raw_wall_s  # simulated seconds per wall second, physics alone
     sim_s = timers.simulated_ns * 1e-9
     raw_equivalent_s = sim_s / raw_rt  # what raw physics would need for the same sim time
     table = Table(title=f"simulation: {steps} steps of the default episodes")
     for column in ("quantity", "value", "ratio vs raw physics"):
         table.add_column(column, justify="left" if column == "quantity" else "right")
-    ticks_per_s = RAW_TICKS / raw_wall_s
+    ticks_per_s = raw_ticks / raw_wall_s
     table.add_row("raw physics, ticks/s", f"{ticks_per_s:,.0f}", "1.00×")
     table.add_row("raw physics, sim s per wall s", f"{raw_rt:.2f}", "1.00×")
     table.add_row("episodes, steps/s", f"{steps / wall_s:.3f}", "")
@@ -202,15 +207,16 @@ def mind_seconds(timers: Timers) -> float:
 
 
 def result_rows(
-    steps: int, wall_s: float, timers: Timers, raw_wall_s: float, raw_sim_s: float
+    steps: int, wall_s: float, timers: Timers, raw: tuple[int, float, float]
 ) -> list[dict[str, object]]:
     """The table's figures, machine-readable."""
+    raw_ticks, raw_wall_s, raw_sim_s = raw
     other_s = wall_s - sum(timers.seconds.values())
     rows: list[dict[str, object]] = [
         {"quantity": "steps", "value": steps, "unit": "steps"},
         {"quantity": "wall time", "value": wall_s, "unit": "s"},
         {"quantity": "steps per second", "value": steps / wall_s, "unit": "1/s"},
-        {"quantity": "raw physics ticks per second", "value": RAW_TICKS / raw_wall_s},
+        {"quantity": "raw physics ticks per second", "value": raw_ticks / raw_wall_s},
         {
             "quantity": "episode sim s per wall s, against raw physics",
             "value": timers.simulated_ns * 1e-9 / wall_s / (raw_sim_s / raw_wall_s),
@@ -247,9 +253,16 @@ def result_rows(
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.simulation", description=__doc__)
     parser.add_argument("--steps", type=int, default=60, metavar="N", help="default: 60")
+    parser.add_argument("--max-steps", type=int, metavar="N", help="cut each episode after N")
+    parser.add_argument(
+        "--raw-ticks", type=int, default=RAW_TICKS, metavar="N", help=f"default: {RAW_TICKS}"
+    )
+    parser.add_argument("--results", type=Path, default=None, metavar="DIR")
     args = parser.parse_args(argv)
-    if args.steps <= 0:
-        parser.error(f"--steps must be positive, got {args.steps}")
+    for name in ("steps", "max_steps", "raw_ticks"):
+        value = getattr(args, name)
+        if value is not None and value <= 0:
+            parser.error(f"--{name.replace('_', '-')} must be positive, got {value}")
     try:
         importlib.import_module("recorder.episode")
     except ImportError as e:
@@ -257,18 +270,22 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     console = Console()
     timers = Timers()
-    steps, wall_s = run_episodes(args.steps, timers)
-    raw_wall_s, raw_sim_s = raw_physics()
-    console.print(report(steps, wall_s, timers, raw_wall_s, raw_sim_s))
+    steps, wall_s = run_episodes(args.steps, timers, max_steps=args.max_steps)
+    raw = (args.raw_ticks, *raw_physics(args.raw_ticks))
+    console.print(report(steps, wall_s, timers, raw))
     if steps:
         projected = PROJECTED_STEPS * wall_s / steps
         console.print(f"{PROJECTED_STEPS} steps would take {projected:.0f} s")
     from bench import results
 
-    rows = result_rows(steps, wall_s, timers, raw_wall_s, raw_sim_s)
-    written = results.write(
-        "simulation", rows, command=f"python -m bench.simulation --steps {args.steps}"
-    )
+    rows = result_rows(steps, wall_s, timers, raw)
+    command = f"python -m bench.simulation --steps {args.steps}"
+    if args.max_steps is not None:
+        command += f" --max-steps {args.max_steps}"
+    if args.raw_ticks != RAW_TICKS:
+        command += f" --raw-ticks {args.raw_ticks}"
+    folder = results.RESULTS if args.results is None else args.results
+    written = results.write("simulation", rows, command=command, folder=folder)
     console.print(f"results: {written}")
     return 0
 

@@ -193,6 +193,12 @@ def add_episode_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="M",
         help="depth noise std in metres at 1 m range (default: EpisodeSettings.depth_noise_m)",
     )
+    parser.add_argument(
+        "--max-steps",
+        type=positive_int,
+        metavar="N",
+        help="end each episode after N steps (default: EpisodeSettings.max_steps)",
+    )
 
 
 def episode_settings(args: argparse.Namespace) -> EpisodeSettings:
@@ -205,7 +211,7 @@ def episode_settings(args: argparse.Namespace) -> EpisodeSettings:
         settings = replace(settings, noise=args.noise)
     if args.depth_noise is not None:
         settings = replace(settings, depth_noise_m=args.depth_noise)
-    if getattr(args, "max_steps", None) is not None:
+    if args.max_steps is not None:
         settings = replace(settings, max_steps=args.max_steps)
     return settings
 
@@ -272,12 +278,6 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"folder of the episode files (default: {DEFAULT_OUT})",
     )
     add_episode_arguments(parser)
-    parser.add_argument(
-        "--max-steps",
-        type=positive_int,
-        metavar="N",
-        help="end each episode after N steps (default: EpisodeSettings.max_steps)",
-    )
     parser.add_argument(
         "--workers",
         type=positive_int,

@@ -149,6 +149,15 @@ def test_steps_default_to_300_and_settings_take_the_noise_options(
     assert defaults == EpisodeSettings()
 
 
+def test_simulate_cuts_episodes_after_max_steps_as_record_does(
+    fake_episodes: FakeEpisodes, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli.main(["simulate", "--episodes", "1", "--max-steps", "2"]) == 0
+    ((_, settings, _, _),) = fake_episodes.calls
+    assert settings == EpisodeSettings(max_steps=2)
+    assert knotlog("simulate", "--max-steps", "0").returncode == 2
+
+
 def test_a_knotlog_error_while_running_is_one_line_and_exit_1(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
