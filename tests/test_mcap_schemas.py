@@ -1,10 +1,9 @@
-"""The schemas: generated code in step with the .proto files, self-contained descriptor
-sets, and one list of topics and metadata keys that the README documents."""
+"""The schemas: generated code in step with the .proto files, and self-contained
+descriptor sets (docs/log-format.md's topic table is checked in test_docs_tables.py)."""
 
 from __future__ import annotations
 
 import importlib.util
-import re
 from pathlib import Path
 
 import pytest
@@ -42,27 +41,3 @@ def test_each_schema_is_a_self_contained_descriptor_set(topic: topics.Topic) -> 
     cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(topic.schema))
     assert cls.DESCRIPTOR.full_name == topic.schema
     assert file_descriptor_set(messages.descriptor(topic)) == data  # deterministic
-
-
-def test_the_readme_documents_every_topic_as_the_constants_module_says() -> None:
-    readme = (REPO / "README.md").read_text()
-    rows = {}
-    for line in readme.splitlines():
-        match = re.match(r"\| `(/[^`]+)` \| `([^`]+)` \| ([^|]+) \| ([^|]+) \|", line)
-        if match:
-            rows[match[1]] = (match[2], match[3].strip(), match[4].strip())
-    for topic in topics.TOPICS:
-        assert topic.name in rows, f"README lacks {topic.name}"
-        schema, rate, frame = rows[topic.name]
-        assert schema == topic.schema
-        assert rate.startswith(topic.rate), (topic.name, rate)
-        assert frame == f"`{topic.frame}`" if topic.frame != "-" else frame == "-"
-    assert set(rows) == {t.name for t in topics.TOPICS}
-
-
-def test_the_readme_names_every_metadata_key_the_constants_module_lists() -> None:
-    readme = (REPO / "README.md").read_text()
-    paragraph = readme[readme.index("**Metadata.**") :].split("\n\n")[0]
-    named = set(re.findall(r"`([a-z_]+)`", paragraph))
-    missing = [key for key in topics.METADATA_KEYS if key not in named]
-    assert not missing, f"README's metadata paragraph lacks {missing}"

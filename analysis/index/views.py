@@ -1,6 +1,6 @@
 """Ready-made views over the index, (re)created by every `knotlog index` run.
 
-The README's "The index" section documents each one; `knotlog query 'FROM label_counts'`.
+docs/index.md documents each one (checked by a test); `knotlog query 'FROM label_counts'`.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Every name a knotlog log uses: topics, schemas, encodings, frames, metadata keys.
 
 The one place these strings are spelled; the writer, the reader, `knotlog info`, the
-tests and the README's topic table (checked by a test) all follow `TOPICS`.
+tests and docs/log-format.md's topic table (checked by a test) all follow `TOPICS`.
 """
 
 from __future__ import annotations
