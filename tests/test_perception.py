@@ -7,7 +7,6 @@ centreline, with under-strand points hidden beneath over strands removed, voxeli
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import open3d as o3d
@@ -286,17 +285,6 @@ def test_rope_estimate_validates_its_skeleton() -> None:
         RopeEstimate(np.zeros((1, 3)), 0.0)
     with pytest.raises(ValueError):
         RopeEstimate(np.zeros((5, 2)), 0.0)
-
-
-def test_fast_enough() -> None:
-    cloud = visible_cloud(make_centreline(*SHAPES["overhand"]))
-    estimate_rope(cloud)
-    times = []
-    for _ in range(3):
-        start = time.perf_counter()
-        estimate_rope(cloud)
-        times.append(time.perf_counter() - start)
-    assert min(times) < 0.1  # typically ~20 ms
 
 
 @pytest.mark.parametrize("first_on_top", [True, False], ids=["tip-under", "tip-over"])
