@@ -109,6 +109,7 @@ def test_evaluations_are_stored_in_the_index_and_replaced_by_a_rerun(
     [
         ("empty", "holds no steps"),
         ("one_class", "at least two labels"),
+        ("too_few", "need a label with at least 5 steps"),
         ("missing", "knotlog features --db"),
         ("no_index", "no index at"),
     ],
@@ -119,6 +120,8 @@ def test_an_index_it_cannot_evaluate_is_a_one_line_error(
     db = tmp_path / "index.duckdb"
     if setup == "one_class":
         synthetic_index(db, "traj", classes=("failure",), n_steps=12)
+    elif setup == "too_few":  # 4 steps a label: too few for the nested 5-fold
+        synthetic_index(db, "traj", classes=("failure", "straighten"), n_steps=8)
     elif setup in ("empty", "missing"):
         synthetic_index(db, "vfh", n_steps=12)
         if setup == "empty":

@@ -17,6 +17,7 @@ from analysis.evaluate.prepared import prepare
 from analysis.evaluate.settings import EvaluationSettings
 from analysis.learn.dataset import Dataset
 from analysis.learn.errors import ClassesError
+from recorder.exceptions import KnotlogError
 from recorder.progress import CountProgress, ProgressMode
 
 
@@ -57,6 +58,13 @@ def evaluate(
     counts = dataset.class_counts()
     if len(counts) < 2:
         raise ClassesError(counts)
+    if settings.nested and max(counts.values()) < settings.outer_folds:
+        largest = max(counts, key=lambda label: counts[label])
+        raise KnotlogError(
+            f"nested cross-validation's {settings.outer_folds} stratified folds need a label "
+            f"with at least {settings.outer_folds} steps; the largest, {largest}, has "
+            f"{counts[largest]}: record more steps, or evaluate with --protocol paper"
+        )
     y = dataset.labels
     result = Evaluation(
         settings=settings,
