@@ -21,8 +21,9 @@ from analysis.evaluate.settings import (
     MAX_WORKERS,
     PROTOCOLS,
 )
-from recorder.cli import PROG, Command, int_in, positive_int
+from recorder.cli import PROG, Command, int_in, positive_int, warn
 from recorder.progress import add_progress_argument
+from recorder.terminal import one_line
 
 DEFAULT_LOGDIR = "logs/default"
 DB_NAME = "index.duckdb"
@@ -38,10 +39,6 @@ def add_db_argument(parser: argparse.ArgumentParser, what: str = "the index data
         metavar="FILE",
         help=f"{what} (default: {DEFAULT_QUERY_DB})",
     )
-
-
-def _warn(line: str) -> None:
-    print(f"{PROG}: warning: {' '.join(line.split())}", file=sys.stderr, flush=True)
 
 
 def add_index_arguments(parser: argparse.ArgumentParser) -> None:
@@ -82,7 +79,7 @@ def run_index(args: argparse.Namespace) -> int:
 
     roots = [Path(p) for p in args.logdirs] or [Path(DEFAULT_LOGDIR)]
     db_path: Path = args.db or (roots[0] if not roots[0].is_file() else roots[0].parent) / DB_NAME
-    report = indexer.index(roots, db_path, clouds=args.clouds, progress=args.progress, warn=_warn)
+    report = indexer.index(roots, db_path, clouds=args.clouds, progress=args.progress, warn=warn)
     print("\n".join(indexer.summary_lines(report, db_path)), flush=True)
     failed = len(report.errors) + report.unchanged_errors
     return 1 if args.strict and failed else 0
@@ -117,7 +114,7 @@ def run_query(args: argparse.Namespace) -> int:
         hint = "" if args.allow_files else query.FILES_HINT
         names, rows = query.run(con, args.sql, files_hint=hint)
     except readonly_sql.SqlError as e:
-        print(f"{PROG}: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"{PROG}: {one_line(e)}", file=sys.stderr)
         return 2
     finally:
         con.close()

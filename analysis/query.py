@@ -23,6 +23,7 @@ from typing import Any, TextIO
 import duckdb
 
 from analysis import readonly_sql
+from recorder.terminal import printable
 
 FORMATS = ("table", "csv", "json")
 FILES_HINT = "; `knotlog query --allow-files` reads files (and never writes them)"
@@ -86,8 +87,9 @@ def write(
         writer.writerow(names)
         for row in rows:
             writer.writerow(["" if v is None else _cell(v) for v in row])
-    else:
-        cells = [[_cell(v) for v in row] for row in rows]
+    else:  # for a terminal: text from the files (names, messages) is escaped
+        cells = [[printable(_cell(v)) for v in row] for row in rows]
+        names = [printable(n) for n in names]
         widths = [max([len(n), *(len(r[i]) for r in cells)]) for i, n in enumerate(names)]
         numeric = [
             all(isinstance(row[i], int | float) and not isinstance(row[i], bool) for row in rows)

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, NoReturn, TypeVar
 from recorder import __version__
 from recorder.exceptions import KnotlogError
 from recorder.progress import StepProgress, StepTally, add_progress_argument
+from recorder.terminal import OutputError, guarded_stdout, one_line
 
 if TYPE_CHECKING:
     from recorder.records import EpisodeSettings, StepRecord
@@ -52,11 +53,12 @@ class KnotlogArgumentParser(argparse.ArgumentParser):
     """Reports a usage error as one line, `knotlog: error: ...`, and exits with status 2."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{PROG}: error: {_one_line(message)}\n")
+        self.exit(2, f"{PROG}: error: {one_line(message)}\n")
 
 
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
+def warn(line: str) -> None:
+    """`knotlog: warning: <line>` on stderr, on one line and safe to print."""
+    print(f"{PROG}: warning: {one_line(line)}", file=sys.stderr, flush=True)
 
 
 # -- argument types: each names the offending value in its message --------------------
@@ -374,22 +376,34 @@ def _silence_stdout() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    with guarded_stdout():
+        try:
+            return _parse_and_run(argv)
+        except BrokenPipeError:  # e.g. `knotlog simulate --format jsonl | head`
+            _silence_stdout()
+            return 1
+        except OutputError as e:  # e.g. `knotlog query ... > /dev/full`
+            _silence_stdout()  # what is still buffered is not written at exit either
+            print(f"{PROG}: cannot write the output: {e.strerror or e}", file=sys.stderr)
+            return 1
+
+
+def _parse_and_run(argv: list[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as e:  # usage errors (2), --help and --version (0)
         return e.code if isinstance(e.code, int) else int(e.code is not None)
     run: Callable[[argparse.Namespace], int] = args.run_command
     try:
-        return run(args)
+        code = run(args)
+        sys.stdout.flush()  # a write that fails here is reported, not lost at exit
+        return code
     except KnotlogError as e:
-        print(f"{PROG}: {_one_line(str(e))}", file=sys.stderr)
+        print(f"{PROG}: {one_line(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # e.g. `knotlog simulate --format jsonl | head`
-        _silence_stdout()
-        return 1
 
 
 if __name__ == "__main__":

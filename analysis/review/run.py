@@ -12,15 +12,12 @@ import rerun as rr
 from analysis import readonly_sql
 from analysis.review import episode, output, predictions, recording, selection, serving, texts
 from analysis.review.blueprint import default_blueprint
-from recorder.cli import PROG
+from recorder.cli import PROG, warn
 from recorder.exceptions import KnotlogError
+from recorder.terminal import printable
 
 DEFAULT_DB = "logs/default/index.duckdb"
 PLAYLIST_NAME = "review.rrd"  # the default --save of --where, next to the database
-
-
-def _warn(line: str) -> None:
-    print(f"{PROG}: warning: {' '.join(line.split())}", file=sys.stderr, flush=True)
 
 
 def _usage(line: str) -> int:
@@ -67,26 +64,26 @@ def _run_episode(args: argparse.Namespace) -> int:
         return _usage(sink)
     ep = episode.load(path)
     if ep.loss:
-        _warn(ep.loss)
+        warn(ep.loss)
     key, shown = ep.seed, None
     if args.db is not None:
         con = selection.connect(args.db)
         try:
             found = selection.episode_id_of(con, args.db, path)
             if found is None:
-                _warn(f"{path} is not in the index {args.db}; showing no predictions from it")
+                warn(f"{path} is not in the index {args.db}; showing no predictions from it")
             else:
                 key = found
                 shown, note = predictions.from_index(con)
                 if note:
-                    _warn(note)
+                    warn(note)
         finally:
             con.close()
     if args.model is not None:
         shown = predictions.from_model(args.model, [(key, path)])
     rec, served = output.open_recording(
         sink,
-        name=f"episode {ep.seed} ({path.name})",
+        name=printable(f"episode {ep.seed} ({path.name})"),
         rec_id=output.recording_id("episode", ep.content_hash),
         blueprint=default_blueprint(),
     )
@@ -112,7 +109,7 @@ def _run_where(args: argparse.Namespace) -> int:
     finally:
         con.close()
     if note:
-        _warn(note)
+        warn(note)
     if not chosen:
         raise KnotlogError(f"no indexed step matches {args.where!r}")
     episodes: dict[Path, episode.Episode] = {}
@@ -125,7 +122,7 @@ def _run_where(args: argparse.Namespace) -> int:
             episodes[item.path] = episode.load(item.path)
         except KnotlogError as e:
             n = sum(1 for c in chosen if c.path == item.path)
-            _warn(f"{e}; skipping its {_count(n, 'selected step')}")
+            warn(f"{e}; skipping its {_count(n, 'selected step')}")
     if args.model is not None:
         shown = predictions.from_model(args.model, [(ids[p], p) for p in episodes])
     playlist = []
@@ -135,7 +132,7 @@ def _run_where(args: argparse.Namespace) -> int:
             continue
         step = next((s for s in ep.steps if s.index == item.step), None)
         if step is None:
-            _warn(f"{item.path}: step {item.step} is not in the file (re-index it); skipping it")
+            warn(f"{item.path}: step {item.step} is not in the file (re-index it); skipping it")
             continue
         playlist.append((item.episode_id, ep, step))
     if not playlist:
@@ -143,7 +140,7 @@ def _run_where(args: argparse.Namespace) -> int:
     parts = [f"{ep.content_hash}:{step.index}" for _, ep, step in playlist]
     rec, served = output.open_recording(
         sink,
-        name=f"steps where {args.where}",
+        name=printable(f"steps where {args.where}"),
         rec_id=output.recording_id("steps", args.where, *parts),
         blueprint=default_blueprint(playlist=True),
     )
@@ -176,13 +173,13 @@ def _finish(
     rec: rr.RecordingStream, sink: output.Sink, served: serving.Served | None, summary: str
 ) -> int:
     if served is not None:
-        print(summary, flush=True)
+        print(printable(summary), flush=True)
         return serving.serve_until_interrupted(rec, served)
     output.close(rec)
     if sink.kind == "save":
         assert sink.path is not None
         size = sink.path.stat().st_size
-        print(f"wrote {sink.path} ({size / 1e6:.1f} MB): {summary}", flush=True)
+        print(printable(f"wrote {sink.path} ({size / 1e6:.1f} MB): {summary}"), flush=True)
     else:
-        print(f"sent to the rerun viewer: {summary}", flush=True)
+        print(printable(f"sent to the rerun viewer: {summary}"), flush=True)
     return 0

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recorder.cli import episode_settings, simulator_import, step_target
+from recorder.cli import PROG, episode_settings, simulator_import, step_target
 from recorder.log import dataset, platform_info, topics
-from recorder.log.reader import EpisodeReader, TopicSummary
+from recorder.log.reader import EpisodeFileError, EpisodeReader, TopicSummary
 from recorder.log.recording import EpisodeDone, RecordConfig
 from recorder.log.schedule import Schedule
 from recorder.progress import StepProgress, StepTally
+from recorder.terminal import one_line, printable
 from schemas.generated.knotlog.step_result_pb2 import StepResult as StepResultMessage
 
 if TYPE_CHECKING:
@@ -109,13 +111,22 @@ def record(args: argparse.Namespace) -> int:
 
 
 def info(args: argparse.Namespace) -> int:
-    for number, name in enumerate(args.files):
-        with EpisodeReader(name) as log:
-            lines = describe(log)
-        if number:
+    """Each file's summary; a file that cannot be read is one line on stderr and the
+    others are still summarised (exit status 1 when any failed)."""
+    shown = failed = 0
+    for name in args.files:
+        try:
+            with EpisodeReader(name) as log:
+                lines = describe(log)
+        except EpisodeFileError as e:
+            print(f"{PROG}: {one_line(e)}", file=sys.stderr, flush=True)
+            failed += 1
+            continue
+        if shown:
             print()
-        print("\n".join(lines), flush=True)
-    return 0
+        print("\n".join(map(printable, lines)), flush=True)  # the file's words, escaped
+        shown += 1
+    return 1 if failed else 0
 
 
 def describe(log: EpisodeReader) -> list[str]:
@@ -128,9 +139,11 @@ def describe(log: EpisodeReader) -> list[str]:
     duration_ns = log.end_ns - log.start_ns
     lines = [
         str(log.path),
-        f"  seed      {meta['seed']} (base seed {meta['base_seed']}, index {meta['index']})",
-        f"  recorded  knotlog {meta['software_version']}, schema {meta['schema_version']}, "
-        f"{meta['simulator']}, images {'yes' if meta['images'] == 'true' else 'no'}",
+        f"  seed      {meta.get('seed', '?')} (base seed {meta.get('base_seed', '?')}, "
+        f"index {meta.get('index', '?')})",
+        f"  recorded  knotlog {meta.get('software_version', '?')}, schema "
+        f"{meta.get('schema_version', '?')}, {meta.get('simulator', '?')}, "
+        f"images {'yes' if meta.get('images') == 'true' else 'no'}",
         f"  platform  {platform_info.describe(meta.get('platform'))}",
         f"  duration  {_seconds(duration_ns)} of simulation time "
         f"({_seconds(log.start_ns)} to {_seconds(log.end_ns)})",
@@ -142,7 +155,8 @@ def describe(log: EpisodeReader) -> list[str]:
     for r in results:
         crossings = f"{r.crossings_before or '-'} -> {r.crossings_after or '-'}"
         span = f"{_seconds(r.start_time_ns)} - {_seconds(r.end_time_ns)}"
-        rows.append((str(r.index), r.attempted, r.label, r.reason, crossings, span))
+        texts = (r.attempted, r.label, r.reason, crossings)  # the file's words: escaped
+        rows.append((str(r.index), *map(printable, texts), span))
     lines += _table(rows, indent=4, right=(0,))
     lines.append("  topics")
     rows = [("topic", "schema", "messages", "rate", "while active")]
@@ -156,7 +170,7 @@ def _topic_row(t: TopicSummary, duration_ns: int) -> tuple[str, ...]:
     active = "-"
     if t.median_period_ns:
         active = f"{1e9 / t.median_period_ns:.1f} Hz"
-    return (t.topic, t.schema, f"{t.messages:,}", rate, active)
+    return (printable(t.topic), printable(t.schema), f"{t.messages:,}", rate, active)
 
 
 def _table(rows: Sequence[Sequence[str]], *, indent: int, right: tuple[int, ...]) -> list[str]:

@@ -83,5 +83,5 @@ def describe(text: str | None) -> str:
         kernels = "/".join(sorted({lib["kernels"] for lib in info["blas"]})) or "-"
         versions = ", ".join(f"{name} {info[name]}" for name in ("python", *PACKAGES))
         return f"{info['machine']}, SIMD {simd_text}, BLAS {kernels}; {versions}"
-    except (ValueError, KeyError, TypeError, IndexError):
+    except (ValueError, KeyError, TypeError, IndexError, RecursionError):
         return text

@@ -16,7 +16,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from google.protobuf.message import Message
+from google.protobuf.message import DecodeError, Message
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from recorder.exceptions import KnotlogError
@@ -187,14 +187,26 @@ class EpisodeReader:
     ) -> Iterator[tuple[str, int, bytes]]:
         """(topic, log time ns, payload) in log-time order."""
         names = None if topic_names is None else list(topic_names)
-        for _, channel, message in self._seeking().iter_messages(topics=names):
+        found = self._seeking().iter_messages(topics=names)
+        while True:
+            try:  # the summary's chunk index is the file's word: it can point anywhere
+                _, channel, message = next(found)
+            except StopIteration:
+                return
+            except Exception as e:
+                why = f"corrupt MCAP data ({type(e).__name__}: {e})"
+                raise EpisodeFileError(self.path, why) from e
             yield channel.topic, int(message.log_time), bytes(message.data)
 
     def decoded(self, topic: topics.Topic) -> Iterator[tuple[int, Message]]:
         """(log time ns, message) of one topic, decoded with knotlog's classes."""
         cls = messages.MESSAGE_CLASSES[topic.schema]
         for _, time_ns, data in self.raw_messages([topic.name]):
-            yield time_ns, cls.FromString(data)
+            try:
+                decoded = cls.FromString(data)
+            except DecodeError as e:
+                raise EpisodeFileError(self.path, f"undecodable {topic.name} message") from e
+            yield time_ns, decoded
 
     def step_results(self) -> list[StepResult]:
         return [m for _, m in self.decoded(topics.STEP_RESULT) if isinstance(m, StepResult)]
