@@ -58,14 +58,15 @@ def write_review(path: Path, rrd: Path) -> int:
     from analysis.review.blueprint import default_blueprint
 
     ep = episode.load(path)
-    rec, _ = output.open_recording(
-        output.Sink("save", rrd),
-        name=f"episode {ep.seed}",
-        rec_id=output.recording_id("episode", ep.content_hash),
-        blueprint=default_blueprint(),
-    )
-    recording.log_episode(rec, ep, key=ep.seed, predictions=None)
-    output.close(rec)
+    with output.delivered(output.Sink("save", rrd)) as sink:
+        rec, _ = output.open_recording(
+            sink,
+            name=f"episode {ep.seed}",
+            rec_id=output.recording_id("episode", ep.content_hash),
+            blueprint=default_blueprint(),
+        )
+        recording.log_episode(rec, ep, key=ep.seed, predictions=None)
+        output.close(rec, sink)
     return len(ep.steps)
 
 

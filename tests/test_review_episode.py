@@ -5,6 +5,7 @@ wrong (serving the web viewer: test_review_serve.py)."""
 from __future__ import annotations
 
 import importlib
+import os
 import shutil
 import subprocess
 import sys
@@ -320,3 +321,17 @@ def test_the_gripper_sketch_matches_the_simulated_gripper() -> None:
         gripper.FINGER_CENTRE_Z,
         gripper.PALM_CENTRE_Z,
     )
+
+
+def test_an_episode_whose_name_is_not_utf8_is_reviewed_and_named_escaped(
+    episode_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    odd = tmp_path / os.fsdecode(b"episode-\xff.mcap")
+    shutil.copyfile(episode_file, odd)
+    rrd = tmp_path / os.fsdecode(b"review-\xfe.rrd")
+    run = knotlog(capsys, "review", str(odd), "--save", str(rrd))
+    assert run.code == 0 and run.err == "", run.err
+    assert run.out.startswith(f"wrote {tmp_path}/review-\\xfe.rrd (")
+    readable = Path(shutil.copyfile(rrd, tmp_path / "review.rrd"))  # rerun takes UTF-8 only
+    verify(readable)
+    assert read_rrd(readable).entities >= EPISODE_ENTITIES

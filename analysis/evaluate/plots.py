@@ -14,6 +14,7 @@ from matplotlib.figure import Figure
 from analysis.evaluate.curves import Curve
 from analysis.evaluate.nested import NestedResult
 from analysis.evaluate.settings import FEATURE_TITLES
+from recorder import output_files
 
 PNG_METADATA = {"Software": None}  # no version stamp: same numbers give the same bytes
 DPI = 110
@@ -21,8 +22,11 @@ DPI = 110
 
 def _save(figure: Figure, path: Path) -> None:
     figure.tight_layout()
-    figure.savefig(path, dpi=DPI, metadata=PNG_METADATA)
-    plt.close(figure)
+    try:
+        with output_files.writing(path) as temporary:
+            figure.savefig(temporary, format="png", dpi=DPI, metadata=PNG_METADATA)
+    finally:
+        plt.close(figure)
 
 
 def confusion(result: NestedResult, path: Path) -> None:

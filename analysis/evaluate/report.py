@@ -12,6 +12,7 @@ from typing import Any
 from analysis.evaluate import plots
 from analysis.evaluate.evaluation import Evaluation
 from analysis.evaluate.settings import FEATURE_TITLES, PAPER_TABLE_1
+from recorder import output_files
 
 PACKAGES = ("knotlog", "scikit-learn", "numpy", "scipy")
 
@@ -86,15 +87,9 @@ def write(result: Evaluation, out_dir: Path) -> tuple[Path, Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     figures = _figures(result, out_dir)
     json_path, md_path = out_dir / "report.json", out_dir / "report.md"
-    _atomic(json_path, json.dumps(as_json(result), indent=2, sort_keys=False) + "\n")
-    _atomic(md_path, "\n".join(markdown(result, figures)) + "\n")
+    output_files.write_text(json_path, json.dumps(as_json(result), indent=2) + "\n")
+    output_files.write_text(md_path, "\n".join(markdown(result, figures)) + "\n")
     return md_path, json_path
-
-
-def _atomic(path: Path, text: str) -> None:
-    partial = path.with_name(path.name + ".partial")
-    partial.write_text(text)
-    partial.replace(path)
 
 
 def _figures(result: Evaluation, out_dir: Path) -> dict[str, str]:

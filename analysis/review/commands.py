@@ -6,6 +6,9 @@ Top-level imports stay light: rerun, DuckDB and the MCAP reading load when it ru
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 from recorder.cli import Command, ip_address, port_number
@@ -70,9 +73,26 @@ def add_review_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_review(args: argparse.Namespace) -> int:
-    from analysis.review.run import run
+    with _rerun_logging_off():
+        from analysis.review.run import run
 
     return run(args)
+
+
+@contextlib.contextmanager
+def _rerun_logging_off() -> Iterator[None]:
+    """rerun's own log lines off, unless RUST_LOG asks for them: rerun reads RUST_LOG once,
+    on import, and logs a failed write (a full disk) in several lines of its own besides
+    the error knotlog reports in one. The environment is restored after the import, so a
+    spawned viewer logs as it always does."""
+    if "RUST_LOG" in os.environ:
+        yield
+        return
+    os.environ["RUST_LOG"] = "off"
+    try:
+        yield
+    finally:
+        del os.environ["RUST_LOG"]
 
 
 COMMANDS: list[Command] = [

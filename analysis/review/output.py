@@ -8,14 +8,17 @@ import os
 import shutil
 import sys
 import uuid
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import rerun as rr
 import rerun.blueprint as rrb
 
 from analysis.review import serving
+from recorder import output_files
 from recorder.exceptions import KnotlogError
+from recorder.terminal import printable
 
 APPLICATION_ID = "knotlog_review"
 _NAMESPACE = uuid.UUID("6f1d7c52-2a55-4d55-9a3e-7b0c7f9e1a10")  # knotlog review recordings
@@ -28,6 +31,21 @@ class Sink:
     grpc_port: int = 9876
     web_port: int = 9090
     bind: str = serving.LOOPBACK  # for "serve"
+    partial: Path | None = None  # for "save", inside `delivered`: the file being written
+
+
+@contextlib.contextmanager
+def delivered(sink: Sink) -> Iterator[Sink]:
+    """The sink to stream to inside the block: for "save", one writing a temporary file
+    next to `sink.path`, renamed to it when the block ends normally and removed when it
+    raises, so a failed or interrupted review never leaves a truncated .rrd (the file is
+    made at once, so a path that cannot be written fails before anything is read)."""
+    if sink.kind != "save":
+        yield sink
+        return
+    assert sink.path is not None
+    with output_files.writing(sink.path) as partial:
+        yield replace(sink, partial=partial)
 
 
 def has_display() -> bool:
@@ -44,14 +62,6 @@ def open_recording(
 ) -> tuple[rr.RecordingStream, serving.Served | None]:
     """A new recording stream (never the global one) attached to `sink`, and for "serve"
     the server it streams to."""
-    if sink.kind == "save":  # checked first: a stream that cannot be saved warns at exit
-        assert sink.path is not None
-        try:
-            sink.path.parent.mkdir(parents=True, exist_ok=True)
-            with open(sink.path, "ab"):
-                pass
-        except OSError as e:
-            raise KnotlogError(f"cannot write {sink.path}: {e.strerror or e}") from e
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=rec_id, send_properties=False)
     served = _attach(rec, sink, blueprint)
     rec.send_recording_name(name)
@@ -60,11 +70,11 @@ def open_recording(
 
 def _attach(rec: rr.RecordingStream, sink: Sink, blueprint: rrb.Blueprint) -> serving.Served | None:
     if sink.kind == "save":
-        assert sink.path is not None
+        assert sink.partial is not None, "a save sink is written inside `delivered`"
         try:
-            rec.save(sink.path, default_blueprint=blueprint)
+            rec.save(sink.partial, default_blueprint=blueprint)
         except Exception as e:
-            raise KnotlogError(f"cannot write {sink.path}: {_one_line(e)}") from e
+            raise KnotlogError(f"cannot write {printable(sink.path)}: {_one_line(e)}") from e
         return None
     if sink.kind == "spawn":
         viewer = Path(sys.executable).with_name("rerun")  # rerun-sdk's, in this environment
@@ -84,12 +94,13 @@ def _one_line(error: BaseException) -> str:
     return " ".join(str(error).split())
 
 
-def close(rec: rr.RecordingStream) -> None:
+def close(rec: rr.RecordingStream, sink: Sink) -> None:
     """Flush everything to the sink and close it; one line when that fails."""
     try:
         rec.flush(timeout_sec=60)
     except Exception as e:
         with contextlib.suppress(Exception):
             rec.disconnect()
-        raise KnotlogError(f"the recording could not be delivered: {_one_line(e)}") from e
+        what = f"cannot write {printable(sink.path)}: " if sink.kind == "save" else ""
+        raise KnotlogError(f"{what}the recording could not be delivered: {_one_line(e)}") from e
     rec.disconnect()

@@ -81,14 +81,16 @@ def _run_episode(args: argparse.Namespace) -> int:
             con.close()
     if args.model is not None:
         shown = predictions.from_model(args.model, [(key, path)])
-    rec, served = output.open_recording(
-        sink,
-        name=printable(f"episode {ep.seed} ({path.name})"),
-        rec_id=output.recording_id("episode", ep.content_hash),
-        blueprint=default_blueprint(),
-    )
-    with serving.stopped_on_error(served):
-        recording.log_episode(rec, ep, key=key, predictions=shown)
+    with output.delivered(sink) as target:
+        rec, served = output.open_recording(
+            target,
+            name=printable(f"episode {ep.seed} ({path.name})"),
+            rec_id=output.recording_id("episode", ep.content_hash),
+            blueprint=default_blueprint(),
+        )
+        with serving.stopped_on_error(served):
+            recording.log_episode(rec, ep, key=key, predictions=shown)
+            _deliver(rec, target)
     labels = {(key, s.index): s.label for s in ep.steps}
     summary = f"{_count(len(ep.steps), 'step')} of episode {ep.seed}" + _verdicts(shown, labels)
     return _finish(rec, sink, served, summary)
@@ -138,18 +140,20 @@ def _run_where(args: argparse.Namespace) -> int:
     if not playlist:
         raise KnotlogError(f"none of the {len(chosen)} selected steps could be read")
     parts = [f"{ep.content_hash}:{step.index}" for _, ep, step in playlist]
-    rec, served = output.open_recording(
-        sink,
-        name=printable(f"steps where {args.where}"),
-        rec_id=output.recording_id("steps", args.where, *parts),
-        blueprint=default_blueprint(playlist=True),
-    )
-    at_ns = 0
-    with serving.stopped_on_error(served):
-        for ordinal, (key, ep, step) in enumerate(playlist):
-            at_ns = recording.log_step(
-                rec, ep, step, key=key, predictions=shown, at_ns=at_ns, sequence=ordinal
-            )
+    with output.delivered(sink) as target:
+        rec, served = output.open_recording(
+            target,
+            name=printable(f"steps where {args.where}"),
+            rec_id=output.recording_id("steps", args.where, *parts),
+            blueprint=default_blueprint(playlist=True),
+        )
+        at_ns = 0
+        with serving.stopped_on_error(served):
+            for ordinal, (key, ep, step) in enumerate(playlist):
+                at_ns = recording.log_step(
+                    rec, ep, step, key=key, predictions=shown, at_ns=at_ns, sequence=ordinal
+                )
+            _deliver(rec, target)
     labels = {(key, step.index): step.label for key, _, step in playlist}
     summary = (
         f"{_count(len(playlist), 'step')} of {_count(len({k for k, _, _ in playlist}), 'episode')} "
@@ -169,13 +173,18 @@ def _verdicts(shown: texts.Predictions | None, labels: dict[tuple[int, int], str
     return f"; predictions: {right} right, {wrong} wrong, {len(labels) - right - wrong} none"
 
 
+def _deliver(rec: rr.RecordingStream, sink: output.Sink) -> None:
+    """Everything to a file or the viewer (a served recording stays open: `_finish`)."""
+    if sink.kind != "serve":
+        output.close(rec, sink)
+
+
 def _finish(
     rec: rr.RecordingStream, sink: output.Sink, served: serving.Served | None, summary: str
 ) -> int:
     if served is not None:
         print(printable(summary), flush=True)
         return serving.serve_until_interrupted(rec, served)
-    output.close(rec)
     if sink.kind == "save":
         assert sink.path is not None
         size = sink.path.stat().st_size

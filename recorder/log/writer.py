@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import heapq
 import json
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from types import TracebackType
@@ -23,6 +22,7 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 from recorder import __version__
 from recorder.log import messages, topics
 from recorder.log.header import EpisodeHeader, compact_json
+from recorder.output_files import publish
 from schemas.descriptors import file_descriptor_set
 from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
 
@@ -106,14 +106,10 @@ class EpisodeWriter:
         self._write(topics.EPISODE_INFO, self._episode_info(), self._end_time_ns)
         mcap.finish()  # type: ignore[no-untyped-call]
         file.flush()
-        if self._fsync:
-            os.fsync(file.fileno())
         self.bytes_written = file.tell()
         file.close()
         self._mcap = self._file = None
-        os.replace(self.partial, self.path)
-        if self._fsync:
-            _fsync_directory(self.path.parent)
+        publish(self.partial, self.path, fsync=self._fsync)
         return self.path
 
     def abort(self) -> None:
@@ -230,11 +226,3 @@ def _rope_messages(record: StepRecord) -> Iterator[tuple[topics.Topic, Message, 
             sample.link_centres_in_world, time_ns=sample.log_time_ns, frame_id=topics.WORLD_FRAME
         )
         yield topics.ROPE_LINKS, cloud, sample.log_time_ns
-
-
-def _fsync_directory(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)

@@ -1,0 +1,93 @@
+"""A full disk is one line and leaves no half-written file: `review --save` leaves no
+truncated .rrd, and every output written through `recorder.output_files` is either
+complete under its final name or absent.
+
+The disk is a small tmpfs mounted by the test, so these need root (they skip otherwise).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import shutil
+import subprocess
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from conftest import run_knotlog
+
+from recorder import output_files
+from recorder.exceptions import KnotlogError
+
+DISK_SIZE = "8m"
+
+
+@pytest.fixture
+def disk(tmp_path: Path) -> Iterator[Path]:
+    """An empty tmpfs of `DISK_SIZE`, unmounted after the test."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a small tmpfs needs root")
+    where = tmp_path / "disk"
+    where.mkdir()
+    command = ["mount", "-t", "tmpfs", "-o", f"size={DISK_SIZE}", "tmpfs", str(where)]
+    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    if done.returncode:
+        pytest.skip(f"cannot mount a tmpfs: {done.stderr.strip()}")
+    try:
+        yield where
+    finally:
+        if subprocess.run(["umount", str(where)], check=False).returncode:
+            subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def fill(folder: Path) -> Path:
+    """A file that takes every byte left on `folder`'s disk."""
+    filler = folder / "filler"
+    fd = os.open(filler, os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (1 << 20, 1 << 12, 1):
+            try:
+                while os.write(fd, b"\0" * size):
+                    pass
+            except OSError as e:
+                assert e.errno == errno.ENOSPC
+    finally:
+        os.close(fd)
+    return filler
+
+
+def leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+def one_line(run_err: str) -> str:
+    assert run_err.count("\n") == 1 and run_err.startswith("knotlog: "), run_err
+    assert "Traceback" not in run_err
+    return run_err
+
+
+def test_review_save_on_a_full_disk_is_one_line_and_leaves_no_rrd(
+    recorded_one_worker: Path, disk: Path
+) -> None:
+    rrd = disk / "review.rrd"
+    rrd.write_bytes(b"the previous review")
+    fill(disk)
+    # In a process of its own, with a timeout: rerun once hung on a full disk.
+    run = run_knotlog("review", str(recorded_one_worker / "episode-2.mcap"), "--save", str(rrd))
+    assert run.returncode == 1 and run.stdout == ""
+    assert one_line(run.stderr).startswith(f"knotlog: cannot write {rrd}: ")
+    assert rrd.read_bytes() == b"the previous review"
+    assert leftovers(disk) == []
+
+
+def test_an_output_file_is_complete_under_its_name_or_not_written(disk: Path) -> None:
+    report = disk / "report" / "report.md"
+    output_files.write_text(report, "old report\n")
+    assert report.read_text() == "old report\n"
+    fill(disk)
+    with pytest.raises(KnotlogError) as failed:
+        output_files.write_text(report, "x" * 100_000)
+    assert str(failed.value) == f"cannot write {report}: No space left on device"
+    assert report.read_text() == "old report\n"
+    assert leftovers(report.parent) == []
