@@ -69,7 +69,7 @@ def add_index_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--strict",
         action="store_true",
-        help="exit with status 1 when any file could not be indexed",
+        help="exit with status 1 when any file could not be indexed or any link was not followed",
     )
     add_progress_argument(parser)
 
@@ -81,7 +81,7 @@ def run_index(args: argparse.Namespace) -> int:
     db_path: Path = args.db or (roots[0] if not roots[0].is_file() else roots[0].parent) / DB_NAME
     report = indexer.index(roots, db_path, clouds=args.clouds, progress=args.progress, warn=warn)
     print("\n".join(indexer.summary_lines(report, db_path)), flush=True)
-    failed = len(report.errors) + report.unchanged_errors
+    failed = len(report.errors) + report.unchanged_errors + len(report.links)
     return 1 if args.strict and failed else 0
 
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import duckdb
 
+from analysis.index.database import database_name
 from recorder.exceptions import KnotlogError
 
 # PRAGMAs that only read: the index's tables, their columns and storage, the database's size,
@@ -78,7 +79,7 @@ def connect(db_path: Path, *, allow_files: bool = False) -> duckdb.DuckDBPyConne
         "enable_external_access": allow_files,
     }
     try:
-        con = duckdb.connect(str(db_path), read_only=True, config=config)
+        con = duckdb.connect(database_name(db_path), read_only=True, config=config)
     except duckdb.IOException as e:
         if "lock" in str(e).lower():
             raise KnotlogError(

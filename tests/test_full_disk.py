@@ -1,6 +1,6 @@
-"""A full disk is one line and leaves no half-written file: `review --save` leaves no
-truncated .rrd, and every output written through `recorder.output_files` is either
-complete under its final name or absent.
+"""A full disk is one line and leaves no half-written file: `index` keeps the index as it
+was (or makes none), `review --save` leaves no truncated .rrd, and every output written
+through `recorder.output_files` is either complete under its final name or absent.
 
 The disk is a small tmpfs mounted by the test, so these need root (they skip otherwise).
 """
@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from conftest import run_knotlog
+from index_support import copy_episodes, knotlog, rows, snapshot
 
 from recorder import output_files
 from recorder.exceptions import KnotlogError
@@ -65,6 +66,43 @@ def one_line(run_err: str) -> str:
     assert run_err.count("\n") == 1 and run_err.startswith("knotlog: "), run_err
     assert "Traceback" not in run_err
     return run_err
+
+
+def test_index_on_a_full_disk_is_one_line_and_leaves_the_index_as_it_was(
+    recorded_one_worker: Path, disk: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = disk / "logs"
+    copy_episodes(recorded_one_worker, logs, 1)
+    db = logs / "index.duckdb"
+    assert knotlog(capsys, "index", str(logs)).code == 0
+    before = snapshot(db)
+    copy_episodes(recorded_one_worker, logs, 3)  # two more files to index
+    filler = fill(disk)
+    run = knotlog(capsys, "index", str(logs))
+    assert run.code == 1 and run.out == ""
+    assert one_line(run.err).startswith(f"knotlog: cannot write to the index {db}: ")
+    assert "No space left on device" in run.err
+    filler.unlink()
+    assert snapshot(db) == before  # it opens, with its rows as they were
+    assert leftovers(logs) == []
+    again = knotlog(capsys, "index", str(logs))
+    assert again.code == 0 and "indexed    2" in again.out
+    assert rows(db, "SELECT count(*) FROM episodes") == [(3,)]
+
+
+def test_a_new_index_on_a_full_disk_is_one_line_and_leaves_no_file(
+    recorded_one_worker: Path, disk: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = disk / "logs"
+    copy_episodes(recorded_one_worker, logs)
+    fill(disk)
+    run = knotlog(capsys, "index", str(logs))
+    assert run.code == 1 and run.out == ""
+    assert one_line(run.err).startswith(f"knotlog: cannot open the index {logs}/index.duckdb: ")
+    assert run.err.endswith("No space left on device\n")
+    assert sorted(p.name for p in logs.iterdir()) == sorted(
+        p.name for p in recorded_one_worker.glob("*.mcap")
+    )
 
 
 def test_review_save_on_a_full_disk_is_one_line_and_leaves_no_rrd(

@@ -7,6 +7,7 @@ episodes of two steps)."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from dataclasses import FrozenInstanceError
 from pathlib import Path
@@ -181,3 +182,15 @@ def test_an_unreadable_episode_file_or_both_sources_are_refused(
     assert missing.code == 1 and "no such episode file" in missing.err
     both = knotlog(capsys, "predict", str(model_path), str(files[0]), "--db", str(db))
     assert both.code == 2 and "not both" in both.err
+
+
+def test_an_episode_whose_name_is_not_utf8_is_classified_and_shown_escaped(
+    capsys: pytest.CaptureFixture[str], setup: tuple[Path, Path, list[Path]], tmp_path: Path
+) -> None:
+    _, model_path, files = setup
+    odd = tmp_path / os.fsdecode(b"episode-\xff.mcap")
+    shutil.copyfile(files[0], odd)
+    run = knotlog(capsys, "predict", str(model_path), str(odd))
+    assert run.code == 0 and run.err == "", run.err
+    shown = [line for line in run.out.splitlines() if line.startswith(str(tmp_path))]
+    assert shown and all(line.startswith(f"{tmp_path}/episode-\\xff.mcap ") for line in shown)

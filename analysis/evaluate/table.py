@@ -12,6 +12,7 @@ from typing import Any
 import duckdb
 
 from analysis.evaluate.evaluation import Evaluation
+from analysis.index import database
 from analysis.learn.errors import DatasetError
 
 DDL = (
@@ -108,7 +109,7 @@ def write(result: Evaluation, db_path: Path) -> int:
     """Replace this dataset's and settings' rows; the number of rows written."""
     new = rows(result)
     try:
-        con = duckdb.connect(str(db_path))
+        con = duckdb.connect(database.database_name(db_path))
     except duckdb.Error as e:
         why = " ".join(str(e).split())
         if "lock" in why.lower():
@@ -116,15 +117,16 @@ def write(result: Evaluation, db_path: Path) -> int:
         raise DatasetError(f"cannot write the evaluations table to {db_path}: {why}") from e
     try:
         con.execute(DDL)
-        con.execute("BEGIN TRANSACTION")
-        con.execute(
-            "DELETE FROM evaluations WHERE dataset_hash = ? AND settings_hash = ?",
-            [new[0][0], new[0][1]] if new else ["", ""],
-        )
-        if new:
-            marks = ", ".join("?" * 13)
-            con.executemany(f"INSERT INTO evaluations ({COLUMNS}) VALUES ({marks})", new)
-        con.execute("COMMIT")
+        with database.transaction(con):
+            con.execute(
+                "DELETE FROM evaluations WHERE dataset_hash = ? AND settings_hash = ?",
+                [new[0][0], new[0][1]] if new else ["", ""],
+            )
+            if new:
+                marks = ", ".join("?" * 13)
+                con.executemany(f"INSERT INTO evaluations ({COLUMNS}) VALUES ({marks})", new)
+    except duckdb.Error as e:
+        raise database.write_failed(db_path, e) from e
     finally:
         con.close()
     return len(new)

@@ -13,7 +13,10 @@ from recorder.progress import CountProgress
 
 
 def run_features(args: argparse.Namespace) -> int:
+    import duckdb
+
     from analysis.features import store
+    from analysis.index import database
 
     kinds: list[str] = args.kind
     overrides: dict[str, dict[str, Any]] = {}
@@ -31,7 +34,10 @@ def run_features(args: argparse.Namespace) -> int:
         computed = {k: 0 for k in kinds}
         with CountProgress(todo, label="features", unit="steps", mode=args.progress) as bar:
             for result in store.compute_all(tasks, estimators, args.workers):
-                store.write(con, store.result_rows([result], params))
+                try:
+                    store.write(con, store.result_rows([result], params))
+                except duckdb.Error as e:  # a full disk: the episodes written so far stay
+                    raise database.write_failed(db_path, e) from e
                 for _, kind, _ in result.rows:
                     computed[kind] += 1
                 bar.advance(len({step for step, _, _ in result.rows}))

@@ -34,6 +34,7 @@ from analysis.features.transformers import (
     TrajectoryShapeContext,
     VFHBaseline,
 )
+from analysis.index import database, keys
 from recorder.exceptions import KnotlogError
 
 KINDS: dict[str, type[StepFeatures]] = {
@@ -113,7 +114,7 @@ def open_index(db_path: Path) -> duckdb.DuckDBPyConnection:
     if not db_path.is_file():
         raise KnotlogError(f"no index at {db_path}; make one with `knotlog index`")
     try:
-        con = duckdb.connect(str(db_path))
+        con = duckdb.connect(database.database_name(db_path))
     except duckdb.IOException as e:
         if "lock" in str(e).lower():
             raise KnotlogError(
@@ -189,7 +190,7 @@ def plan(
         task = tasks.get(episode_id)
         if task is None:
             task = tasks[episode_id] = EpisodeTask(
-                episode_id, db_dir / path, content, _camera_position(pose), [], {}
+                episode_id, keys.file_path(path, db_dir), content, _camera_position(pose), [], {}
             )
             task.clouds = {} if clouds else None
         if step not in task.kinds:
@@ -258,16 +259,12 @@ def write(con: duckdb.DuckDBPyConnection, rows: pa.Table) -> None:
         return
     con.register("new_features", rows)
     try:
-        con.execute("BEGIN TRANSACTION")
-        con.execute(
-            "DELETE FROM features WHERE (episode_id, step, kind) IN "
-            "(SELECT episode_id, step, kind FROM new_features)"
-        )
-        con.execute("INSERT INTO features SELECT * FROM new_features")
-        con.execute("COMMIT")
-    except BaseException:
-        con.execute("ROLLBACK")
-        raise
+        with database.transaction(con):
+            con.execute(
+                "DELETE FROM features WHERE (episode_id, step, kind) IN "
+                "(SELECT episode_id, step, kind FROM new_features)"
+            )
+            con.execute("INSERT INTO features SELECT * FROM new_features")
     finally:
         con.unregister("new_features")
 

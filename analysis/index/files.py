@@ -6,8 +6,10 @@ in the main process or in a worker: read it, hash it, decide whether it changed,
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
+import stat
 import threading
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -19,22 +21,59 @@ from analysis.index.scan import FileIdentity, scan_parts
 from analysis.index.store import Known
 from recorder.exceptions import KnotlogError
 from recorder.log import topics
+from recorder.terminal import printable
 
 
-def episode_files(roots: Iterable[Path]) -> list[Path]:
-    """The `.mcap` files under these folders (or these files), sorted, each once.
-    `.mcap.partial` files (recordings in progress) are not episode files."""
+@dataclass(frozen=True)
+class Found:
+    files: list[Path]  # the episode files, sorted, each once
+    links: list[tuple[Path, str]]  # links not followed, sorted: the link, why
+
+
+def episode_files(roots: Iterable[Path]) -> Found:
+    """The `.mcap` files under these folders (or these files), and the symbolic links
+    under the folders that were not followed: dangling ones, loops, and links to folders
+    (never entered, so a link cannot lead the walk out of the folder or round in a
+    circle). `.mcap.partial` files (recordings in progress) are not episode files."""
     found: dict[Path, Path] = {}
+    links: dict[Path, tuple[Path, str]] = {}
     for root in roots:
         if root.is_file():
             found.setdefault(root.resolve(), root)
         elif root.is_dir():
-            for path in sorted(root.rglob(f"*{topics.FILE_SUFFIX}")):
-                if path.is_file():
-                    found.setdefault(path.resolve(), path)
+            for folder, folders, names in os.walk(root):  # lists links to folders, enters none
+                for name in (*folders, *names):
+                    path = Path(folder, name)
+                    why = skipped_link(path)
+                    if why is not None:
+                        links.setdefault(path.parent.resolve() / name, (path, why))
+                    elif name.endswith(topics.FILE_SUFFIX) and path.is_file():
+                        found.setdefault(path.resolve(), path)
         else:
-            raise KnotlogError(f"no such folder or file: {root}")
-    return sorted(found.values())
+            raise KnotlogError(f"no such folder or file: {printable(root)}")
+    return Found(sorted(found.values()), sorted(links.values()))
+
+
+def skipped_link(path: Path) -> str | None:
+    """Why the walk does not follow `path`, a symbolic link; None when it is no link, or
+    a link to something else than a folder (a file, followed when it is an episode's)."""
+    try:
+        target = printable(os.readlink(path))
+    except OSError:  # not a link (any more)
+        return None
+    try:
+        is_folder = stat.S_ISDIR(path.stat().st_mode)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            return f"symbolic link loop (-> {target})"
+        if e.errno == errno.ENOENT:
+            return f"dangling symbolic link (-> {target})"
+        return f"symbolic link that cannot be followed (-> {target}): {e.strerror or e}"
+    if not is_folder:
+        return None
+    if path.parent.resolve().is_relative_to(path.resolve()):
+        return f"symbolic link to a folder it is in (a loop; -> {target}), not followed"
+    return f"symbolic link to a folder (-> {target}), not followed; index that folder itself"
 
 
 @dataclass(frozen=True)

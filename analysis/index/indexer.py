@@ -13,17 +13,21 @@ complete chunk and marked `recovered`.
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing
-import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from analysis.index import store
-from analysis.index.files import Outcome, Task, episode_files, process
+import duckdb
+
+from analysis.index import database, keys, store, tables
+from analysis.index.files import Found, Outcome, Task, episode_files, process, skipped_link
+from recorder import output_files
 from recorder.progress import CountProgress, ProgressMode
+from recorder.terminal import printable
 
 DB_NAME = "index.duckdb"
 BATCH_FILES, BATCH_ROWS = 256, 400_000  # a transaction's size, bounding memory
@@ -39,6 +43,7 @@ class IndexReport:
     removed: int = 0
     errors: list[tuple[str, str, str]] = field(default_factory=list)  # new: path, kind, why
     unchanged_errors: int = 0  # files known to be damaged, unchanged since
+    links: list[tuple[str, str]] = field(default_factory=list)  # not followed: path, why
     bytes_read: int = 0
     seconds: float = 0.0
     totals: dict[str, int] = field(default_factory=dict)  # rows per table, at the end
@@ -53,16 +58,43 @@ def index(
     progress: ProgressMode = "never",
     warn: Callable[[str], None] = lambda line: None,
 ) -> IndexReport:
-    """Bring the index at `db_path` up to date with the episode files under `roots`."""
+    """Bring the index at `db_path` up to date with the episode files under `roots`. A new
+    index is built under a temporary name and renamed when complete; a write DuckDB
+    refuses (a full disk) is a one-line `KnotlogError`, and leaves an existing index as
+    its last complete transaction left it."""
     started = time.perf_counter()
-    report = IndexReport()
-    paths = episode_files(roots)
-    report.files = len(paths)
-    con = store.open_for_writing(db_path)
+    database.database_name(db_path)  # refused before anything is read
+    found = episode_files(roots)
+    run = functools.partial(
+        _index, found, shown=db_path, clouds=clouds, workers=workers, progress=progress, warn=warn
+    )
+    if db_path.exists():
+        report = run(db_path)
+    else:
+        with output_files.writing(db_path, made=False, companions=(".wal",)) as temporary:
+            report = run(temporary)
+    report.seconds = time.perf_counter() - started
+    return report
+
+
+def _index(
+    found: Found,
+    db_path: Path,
+    *,
+    shown: Path,  # db_path's name in messages (the final one, when db_path is temporary)
+    clouds: bool,
+    workers: int,
+    progress: ProgressMode,
+    warn: Callable[[str], None],
+) -> IndexReport:
+    report = IndexReport(files=len(found.files))
+    con = store.open_for_writing(db_path, shown=shown)
     try:
         known = store.known_files(con)
-        tasks = _tasks(paths, known, store.next_episode_id(con), db_path, clouds)
+        db_dir = db_path.resolve().parent
+        tasks = _tasks(found.files, known, store.next_episode_id(con), db_dir, clouds)
         batch = store.Batch()
+        links = _links(found.links, known, db_dir, batch=batch, report=report, warn=warn)
         with (
             CountProgress(len(tasks), label="indexing", unit="files", mode=progress) as bar,
             _outcomes(tasks, workers) as outcomes,
@@ -86,9 +118,8 @@ def index(
             if written is not None:
                 written.result()
         store.write(con, batch)
-        seen = {task.key for task in tasks}
-        db_dir = db_path.resolve().parent
-        gone = [k for k in known if k not in seen and not (db_dir / k).exists()]
+        seen = {task.key for task in tasks} | links
+        gone = [k for k in known if k not in seen and _gone(k, known[k], db_dir)]
         store.remove(
             con,
             [i for k in gone if (i := known[k].episode_id) is not None],
@@ -96,18 +127,19 @@ def index(
         )
         report.removed = len(gone)
         report.totals = store.counts(con)
+    except duckdb.Error as e:
+        raise database.write_failed(shown, e) from e
     finally:
         con.close()
-    report.seconds = time.perf_counter() - started
     return report
 
 
 def _tasks(
-    paths: Sequence[Path], known: dict[str, store.Known], next_id: int, db_path: Path, clouds: bool
+    paths: Sequence[Path], known: dict[str, store.Known], next_id: int, db_dir: Path, clouds: bool
 ) -> list[Task]:
-    db_dir, tasks = db_path.resolve().parent, []
+    tasks = []
     for path in paths:
-        key = Path(os.path.relpath(path.resolve(), db_dir)).as_posix()
+        key = keys.file_key(path, db_dir)
         old = known.get(key)
         if old is not None and old.episode_id is not None:
             episode_id = old.episode_id
@@ -115,6 +147,42 @@ def _tasks(
             episode_id, next_id = next_id, next_id + 1
         tasks.append(Task(path, key, old, episode_id, clouds))
     return tasks
+
+
+def _links(
+    links: Sequence[tuple[Path, str]],
+    known: dict[str, store.Known],
+    db_dir: Path,
+    *,
+    batch: store.Batch,
+    report: IndexReport,
+    warn: Callable[[str], None],
+) -> set[str]:
+    """An `index_errors` row (kind `link`) in `batch` for each link not followed, in place
+    of what the index held under its name; their keys. A new one gets a warning."""
+    found = set()
+    for path, why in links:
+        key = keys.file_key(path, db_dir, follow=False)
+        old = known.get(key)
+        if old is not None and old.episode_id is not None:
+            batch.replaced_ids.append(old.episode_id)
+        if old is not None:
+            batch.replaced_paths.append(key)
+        batch.errors.append((key, tables.LINK_KIND, why, 0, 0, None))
+        report.links.append((key, why))
+        found.add(key)
+        if old is None or old.kind != tables.LINK_KIND:
+            warn(f"{printable(path)}: {why}")
+    return found
+
+
+def _gone(key: str, old: store.Known, db_dir: Path) -> bool:
+    """Whether the rows under `key`, which this run did not meet, are to be removed: its
+    file no longer exists (or, for a link's row, the link is no longer one not followed)."""
+    path = keys.file_path(key, db_dir)
+    if old.kind == tables.LINK_KIND:
+        return skipped_link(path) is None
+    return not (keys.is_current(key, db_dir) and path.exists())
 
 
 @contextlib.contextmanager
@@ -155,7 +223,7 @@ def _apply(
         stat = (outcome.size_bytes, outcome.mtime_ns, outcome.content_hash)
         batch.errors.append((task.key, outcome.error.kind, why, *stat))
         report.errors.append((task.key, outcome.error.kind, why))
-        warn(f"{task.path}: {why}")
+        warn(f"{printable(task.path)}: {printable(why)}")
 
 
 def summary_lines(report: IndexReport, db_path: Path) -> list[str]:
@@ -170,8 +238,10 @@ def summary_lines(report: IndexReport, db_path: Path) -> list[str]:
         f"skipped    {report.skipped} unchanged",
         f"recovered  {report.recovered} (indexed up to their last complete chunk)",
         f"errors     {errors}{error_detail}" + (" (see the index_errors table)" if errors else ""),
+        f"links      {len(report.links)} not followed"
+        + (" (dangling, loops or to folders; see the index_errors table)" if report.links else ""),
         f"removed    {report.removed} deleted",
-        f"index      {db_path}: {totals['episodes']} episodes, {totals['steps']} steps, "
+        f"index      {printable(db_path)}: {totals['episodes']} episodes, {totals['steps']} steps, "
         f"{totals['trajectories']} gripper samples, {totals['clouds']} clouds",
         f"time       {report.seconds:.2f} s, {rate:.1f} files/s, {mb_s:.1f} MB/s read",
     ]

@@ -15,8 +15,9 @@ from pathlib import Path
 import duckdb
 import pyarrow as pa
 
-from analysis.index import rows, tables, views
+from analysis.index import database, rows, tables, views
 from recorder.exceptions import KnotlogError
+from recorder.terminal import printable
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,7 @@ class Known:
     mtime_ns: int
     content_hash: str | None
     clouds: bool
+    kind: str | None = None  # an index_errors row's
 
 
 @dataclass
@@ -47,19 +49,32 @@ class Batch:
         return len(self.episodes) + len(self.errors)
 
 
-def open_for_writing(path: Path) -> duckdb.DuckDBPyConnection:
+def open_for_writing(path: Path, *, shown: Path | None = None) -> duckdb.DuckDBPyConnection:
+    """The index at `path` (made if missing), with its tables; messages name `shown`
+    (default `path`: another name for a temporary file)."""
+    shown = path if shown is None else shown
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        con = duckdb.connect(str(path))
+        con = duckdb.connect(database.database_name(path))
     except duckdb.IOException as e:
         if "lock" in str(e).lower():
             raise KnotlogError(
-                f"the index {path} is in use by another process; try again when it finishes"
+                f"the index {printable(shown)} is in use by another process; "
+                "try again when it finishes"
             ) from e
-        raise KnotlogError(f"cannot open the index {path}: {_one_line(e)}") from e
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
     except (duckdb.Error, OSError) as e:
-        raise KnotlogError(f"cannot open the index {path}: {_one_line(e)}") from e
-    con.execute("BEGIN")
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
+    try:
+        with database.transaction(con):
+            _create_tables(con)
+    except duckdb.Error as e:
+        con.close()
+        raise database.write_failed(shown, e) from e
+    return con
+
+
+def _create_tables(con: duckdb.DuckDBPyConnection) -> None:
     con.execute(tables.INDEX_INFO_DDL)
     found = con.execute("SELECT value FROM index_info WHERE key = 'format'").fetchall()
     if found != [(tables.INDEX_FORMAT,)]:  # new, or of another format: (re)built
@@ -73,8 +88,6 @@ def open_for_writing(path: Path) -> duckdb.DuckDBPyConnection:
         con.execute(table.ddl())
     for statement in views.create_statements():
         con.execute(statement)
-    con.execute("COMMIT")
-    return con
 
 
 def _one_line(error: BaseException) -> str:
@@ -83,9 +96,9 @@ def _one_line(error: BaseException) -> str:
 
 def known_files(con: duckdb.DuckDBPyConnection) -> dict[str, Known]:
     known: dict[str, Known] = {}
-    query = "SELECT path, size_bytes, mtime_ns, content_hash FROM index_errors"
-    for path, size, mtime, digest in con.execute(query).fetchall():
-        known[path] = Known(None, size, mtime, digest, False)
+    query = "SELECT path, size_bytes, mtime_ns, content_hash, kind FROM index_errors"
+    for path, size, mtime, digest, kind in con.execute(query).fetchall():
+        known[path] = Known(None, size, mtime, digest, False, kind)
     query = "SELECT path, episode_id, size_bytes, mtime_ns, content_hash, clouds FROM episodes"
     for path, episode_id, size, mtime, digest, clouds in con.execute(query).fetchall():
         known[path] = Known(episode_id, size, mtime, digest, clouds)
@@ -99,8 +112,7 @@ def next_episode_id(con: duckdb.DuckDBPyConnection) -> int:
 
 def write(con: duckdb.DuckDBPyConnection, batch: Batch) -> None:
     """The batch, in one transaction."""
-    con.execute("BEGIN")
-    try:
+    with database.transaction(con):
         _delete(con, batch.replaced_ids, batch.replaced_paths)
         if batch.episodes:
             # One Arrow table per table and batch, one chunk per column: DuckDB scans an
@@ -122,21 +134,12 @@ def write(con: duckdb.DuckDBPyConnection, batch: Batch) -> None:
                     f"WHERE {name}.path = c.path"
                 )
             con.unregister("mtime_changes")
-        con.execute("COMMIT")
-    except BaseException:
-        con.execute("ROLLBACK")
-        raise
 
 
 def remove(con: duckdb.DuckDBPyConnection, episode_ids: list[int], paths: list[str]) -> None:
     """Rows of deleted files, in one transaction."""
-    con.execute("BEGIN")
-    try:
+    with database.transaction(con):
         _delete(con, episode_ids, paths)
-        con.execute("COMMIT")
-    except BaseException:
-        con.execute("ROLLBACK")
-        raise
 
 
 def _delete(con: duckdb.DuckDBPyConnection, episode_ids: list[int], paths: list[str]) -> None:

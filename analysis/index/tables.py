@@ -129,6 +129,7 @@ EPISODE_TABLES: tuple[Table, ...] = (STEPS, TRAJECTORIES, CHANNELS, CLOUDS, EPIS
 ALL_TABLES: tuple[Table, ...] = (*EPISODE_TABLES, INDEX_ERRORS)
 
 # Kinds of `index_errors` rows.
+LINK_KIND = "link"  # a symbolic link not followed: dangling, a loop, or to a folder
 ERROR_KINDS = (
     "empty",  # a file of zero bytes
     "not_mcap",  # no MCAP magic at the start
@@ -138,4 +139,5 @@ ERROR_KINDS = (
     "not_knotlog",  # a valid MCAP file that is not a knotlog episode
     "schema_version",  # a knotlog episode of another schema version
     "unreadable",  # the file could not be read (permissions, I/O error)
+    LINK_KIND,
 )

@@ -20,6 +20,7 @@ import duckdb
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.index.database import database_name
 from analysis.learn.errors import DatasetError
 
 
@@ -86,7 +87,7 @@ def connect_read_only(db_path: Path) -> duckdb.DuckDBPyConnection:
     if not db_path.is_file():
         raise DatasetError(f"no index at {db_path}; make one with `knotlog index`")
     try:
-        return duckdb.connect(str(db_path), read_only=True)
+        return duckdb.connect(database_name(db_path), read_only=True)
     except duckdb.Error as e:
         why = " ".join(str(e).split())
         if "lock" in why.lower():

@@ -48,6 +48,7 @@ def read_episode(path: Path) -> EpisodeFile:
     import duckdb
 
     from analysis.features import store
+    from analysis.index import keys
     from analysis.index.errors import DamagedFileError
     from analysis.index.scan import FileIdentity, scan
 
@@ -59,8 +60,10 @@ def read_episode(path: Path) -> EpisodeFile:
     except OSError as e:
         raise KnotlogError(f"{path}: cannot read: {e.strerror or e}") from e
     digest = hashlib.sha256(data).hexdigest()
+    folder = path.resolve().parent
+    identity = FileIdentity(keys.file_key(path, folder), len(data), mtime_ns, digest)
     try:
-        rows = scan(data, FileIdentity(path.name, len(data), mtime_ns, digest), 0, clouds=True)
+        rows = scan(data, identity, 0, clouds=True)
     except DamagedFileError as e:
         raise KnotlogError(f"{path}: {' '.join(e.message.split())}") from e
     steps = rows.rows["steps"]
@@ -72,7 +75,7 @@ def read_episode(path: Path) -> EpisodeFile:
             con.register(name, rows.rows[name])
         con.execute(store.FEATURES_DDL)
         # `plan` resolves the episode's path against the index's folder: the file's own.
-        tasks, _ = store.plan(con, path.resolve().parent / "-", {_ALL: ""})
+        tasks, _ = store.plan(con, folder / "-", {_ALL: ""})
     finally:
         con.close()
     (task,) = tasks

@@ -130,6 +130,7 @@ def write_predictions(db_path: Path, model_hash: str, rows: Sequence[StepPredict
     import pyarrow as pa
 
     from analysis.features.store import open_index
+    from analysis.index import database
 
     table = pa.table(
         {
@@ -145,13 +146,9 @@ def write_predictions(db_path: Path, model_hash: str, rows: Sequence[StepPredict
         con.execute(PREDICTIONS_DDL)
         con.register("new_predictions", table)
         try:
-            con.execute("BEGIN TRANSACTION")
-            con.execute("DELETE FROM predictions WHERE model_hash = ?", [model_hash])
-            con.execute("INSERT INTO predictions SELECT * FROM new_predictions")
-            con.execute("COMMIT")
-        except BaseException:
-            con.execute("ROLLBACK")
-            raise
+            with database.transaction(con):
+                con.execute("DELETE FROM predictions WHERE model_hash = ?", [model_hash])
+                con.execute("INSERT INTO predictions SELECT * FROM new_predictions")
         finally:
             con.unregister("new_predictions")
         (n,) = con.execute("SELECT count(*) FROM predictions").fetchone() or (0,)

@@ -11,6 +11,7 @@ from pathlib import Path
 import duckdb
 
 from analysis import readonly_sql
+from analysis.index import keys
 from recorder.exceptions import KnotlogError
 
 
@@ -60,13 +61,13 @@ def select(con: duckdb.DuckDBPyConnection, db_path: Path, where: str) -> list[Se
     except duckdb.Error as e:
         raise readonly_sql.sql_error(e) from e
     folder = db_path.resolve().parent
-    return [SelectedStep(int(e), int(s), folder / p) for e, s, p in rows]
+    return [SelectedStep(int(e), int(s), keys.file_path(p, folder)) for e, s, p in rows]
 
 
 def episode_id_of(con: duckdb.DuckDBPyConnection, db_path: Path, episode: Path) -> int | None:
     """The id the index gave this episode file, or None when it is not indexed."""
     folder, wanted = db_path.resolve().parent, episode.resolve()
     for episode_id, path in con.execute("SELECT episode_id, path FROM episodes").fetchall():
-        if (folder / path).resolve() == wanted:
+        if keys.file_path(path, folder).resolve() == wanted:
             return int(episode_id)
     return None

@@ -1,0 +1,50 @@
+"""What every command that opens the index database shares: the name DuckDB is given
+for its path, and transactions that end cleanly when a write fails."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import duckdb
+
+from recorder.exceptions import KnotlogError
+from recorder.terminal import printable
+
+
+def database_name(path: Path) -> str:
+    """`path` as DuckDB takes it; a one-line `KnotlogError` for a path DuckDB cannot
+    open (its API takes UTF-8 text only, so a name with other bytes fails inside it
+    with `std::bad_cast`)."""
+    name = os.fspath(path)
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        raise KnotlogError(
+            f"cannot open the index {printable(path)}: DuckDB takes only UTF-8 file names; "
+            "rename it or give another --db"
+        ) from None
+    return name
+
+
+@contextlib.contextmanager
+def transaction(con: duckdb.DuckDBPyConnection) -> Iterator[None]:
+    """`with transaction(con): ...` commits the block's statements, or rolls them back
+    when the block raises. A COMMIT that fails (a full disk) has ended the transaction
+    itself, so its error is what propagates, not the ROLLBACK's."""
+    con.execute("BEGIN TRANSACTION")
+    try:
+        yield
+        con.execute("COMMIT")
+    except BaseException:
+        with contextlib.suppress(duckdb.Error):
+            con.execute("ROLLBACK")
+        raise
+
+
+def write_failed(path: Path, error: duckdb.Error) -> KnotlogError:
+    """The one-line error of a write to the index at `path` that DuckDB refused."""
+    why = " ".join(str(error).split())
+    return KnotlogError(f"cannot write to the index {printable(path)}: {why}")
