@@ -184,6 +184,25 @@ def test_an_unreadable_episode_file_or_both_sources_are_refused(
     assert both.code == 2 and "not both" in both.err
 
 
+def test_a_truncated_episode_is_classified_to_its_last_complete_step_with_reviews_warning(
+    capsys: pytest.CaptureFixture[str], setup: tuple[Path, Path, list[Path]], tmp_path: Path
+) -> None:
+    _, model_path, files = setup
+    longest = max(files, key=lambda p: p.stat().st_size)
+    data = longest.read_bytes()
+    cut = tmp_path / longest.name
+    cut.write_bytes(data[: len(data) * 3 // 4])
+    run = knotlog(capsys, "predict", str(model_path), str(cut), "--format", "json")
+    assert run.code == 0, run.err
+    (line,) = run.err.splitlines()[:1]
+    assert line.startswith(f"knotlog: warning: {cut.name}: truncated after step ")
+    review = knotlog(capsys, "review", str(cut), "--save", str(tmp_path / "cut.rrd"))
+    assert review.code == 0, review.err
+    assert line == review.err.splitlines()[0].replace(" showing ", " classifying ")
+    n_steps = int(line.split(" classifying ")[1].split()[0])
+    assert len(json.loads(run.out)) == n_steps >= 1
+
+
 def test_an_episode_whose_name_is_not_utf8_is_classified_and_shown_escaped(
     capsys: pytest.CaptureFixture[str], setup: tuple[Path, Path, list[Path]], tmp_path: Path
 ) -> None:

@@ -47,6 +47,7 @@ class EpisodeParts:
     trajectory: Trajectory
     channels: Sequence[tuple[object, ...]]
     clouds: pa.Table | None  # with --clouds
+    recorded_steps: int | None = None  # the episode info's step count; None without one
 
     @property
     def n_rows(self) -> int:

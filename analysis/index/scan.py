@@ -45,6 +45,7 @@ class FileIdentity:
 class EpisodeRows:
     status: str  # "ok" or "recovered"
     rows: dict[str, pa.Table]  # table name -> this file's rows
+    recorded_steps: int | None = None  # the episode info's step count; None without one
 
 
 def scan(
@@ -52,7 +53,7 @@ def scan(
 ) -> EpisodeRows:
     """The rows of one episode file's content; raises `DamagedFileError` when it has none."""
     parts = scan_parts(data, identity, episode_id, clouds=clouds)
-    return EpisodeRows(parts.status, rows.tables_of([parts]))
+    return EpisodeRows(parts.status, rows.tables_of([parts]), parts.recorded_steps)
 
 
 def scan_parts(
@@ -151,7 +152,14 @@ def scan_parts(
     ]
     status = str(episode["status"])
     return rows.EpisodeParts(
-        status, episode_id, episode, steps, trajectory, channel_rows, cloud_rows
+        status,
+        episode_id,
+        episode,
+        steps,
+        trajectory,
+        channel_rows,
+        cloud_rows,
+        recorded_steps=infos[-1].steps if infos else None,
     )
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
 from analysis.commands import add_db_argument
 from analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
-from recorder.cli import PROG, Command, float_in, int_in
+from recorder.cli import PROG, Command, float_in, int_in, warn
 from recorder.exceptions import KnotlogError
 
 KINDS = ("tsc", "vfh", "traj", "tsc_max")
@@ -135,7 +135,9 @@ def run_predict(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     summary: list[str] = []
     if args.episodes:
-        found = [p for path in args.episodes for p in prediction.predict_file(model, path)]
+        found = [
+            p for path in args.episodes for p in prediction.predict_file(model, path, warn=warn)
+        ]
     else:
         db_path: Path = args.db or Path(DEFAULT_DB)
         found = prediction.predict_index(model, db_path)

@@ -35,6 +35,7 @@ class EpisodeFile:
     steps: tuple[int, ...]
     labels: tuple[str, ...]  # each step's recorded label
     task: EpisodeTask  # every step, with its trajectories and cloud
+    loss: str | None = None  # what a file cut short lost, one line; None when complete
 
     def samples(self) -> list[StepSample]:
         """Each step's `StepSample`, as `store.compute` builds it."""
@@ -48,7 +49,7 @@ def read_episode(path: Path) -> EpisodeFile:
     import duckdb
 
     from analysis.features import store
-    from analysis.index import keys
+    from analysis.index import keys, recovery
     from analysis.index.errors import DamagedFileError
     from analysis.index.scan import FileIdentity, scan
 
@@ -82,6 +83,17 @@ def read_episode(path: Path) -> EpisodeFile:
     label_of = dict(
         zip(steps.column("step").to_pylist(), steps.column("label").to_pylist(), strict=True)
     )
+    loss = None
+    if rows.status == "recovered":
+        last_step, _, last_end_ns = task.steps[-1]
+        loss = recovery.loss(
+            path.name,
+            n_steps=len(task.steps),
+            last_step=last_step,
+            last_end_ns=last_end_ns,
+            recorded_steps=rows.recorded_steps,
+            using="classifying",
+        )
     return EpisodeFile(
         path=path,
         content_hash=digest,
@@ -89,6 +101,7 @@ def read_episode(path: Path) -> EpisodeFile:
         steps=tuple(s for s, _, _ in task.steps),
         labels=tuple(str(label_of[s]) for s, _, _ in task.steps),
         task=task,
+        loss=loss,
     )
 
 

@@ -9,7 +9,7 @@ Platt-calibrated, pairwise-coupled probability of the predicted label.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -164,13 +164,18 @@ def write_predictions(db_path: Path, model_hash: str, rows: Sequence[StepPredict
 # -- episode files --------------------------------------------------------------------------
 
 
-def predict_file(model: Model, path: Path) -> list[StepPrediction]:
+def predict_file(
+    model: Model, path: Path, *, warn: Callable[[str], None] = lambda line: None
+) -> list[StepPrediction]:
     """Every step of an episode file, its features computed from the file with the model's
-    transformer parameters (the file need not be indexed)."""
+    transformer parameters (the file need not be indexed); a file cut short is classified
+    up to its last complete step, and `warn` told what was lost."""
     from analysis.model.episode import episode_features, read_episode, transformer
 
     estimator = transformer(model)
     episode = read_episode(path)
+    if episode.loss:
+        warn(episode.loss)
     X = episode_features(episode, model.kind, estimator)
     labels, confidence = _labels(model, X)
     return [

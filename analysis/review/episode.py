@@ -21,7 +21,7 @@ from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from numpy.typing import NDArray
 
-from analysis.index import decode
+from analysis.index import decode, recovery
 from analysis.index.errors import DamagedFileError
 from analysis.index.mcapfile import McapFile
 from recorder.exceptions import KnotlogError
@@ -141,7 +141,15 @@ def _episode(path: Path, data: bytes, file: McapFile) -> Episode:
     seed = int(meta["seed"]) if meta.get("seed", "").isdigit() else -1
     loss = None
     if not file.complete:
-        loss = _loss(path, steps, infos, dropped)
+        loss = recovery.loss(
+            path.name,
+            n_steps=len(steps),
+            last_step=steps[-1].index,
+            last_end_ns=steps[-1].end_time_ns,
+            recorded_steps=infos[-1].steps if infos else None,
+            using="showing",
+            dropped=dropped,
+        )
     return Episode(
         path=path,
         seed=seed,
@@ -202,16 +210,3 @@ def _grippers(steps: list[StepResult], column: _Columns) -> tuple[dict[str, Grip
             aperture=np.where(known, aperture[safe] if len(aperture) else 0.0, 0.0),
         )
     return out, dropped
-
-
-def _loss(path: Path, steps: list[StepResult], infos: list[EpisodeInfo], dropped: int) -> str:
-    n = len(steps)
-    noun = "step" if n == 1 else "steps"
-    if infos and infos[-1].steps == n:
-        return f"{path.name}: cut short after its last step (summary lost); showing all {n} {noun}"
-    end_s = steps[-1].end_time_ns * 1e-9
-    lost = f"; dropped {dropped} samples of the step in progress" if dropped else ""
-    return (
-        f"{path.name}: truncated after step {steps[-1].index} (no MCAP footer); showing "
-        f"{n} complete {noun}, lost everything after {end_s:.3f} s of simulation time{lost}"
-    )
