@@ -105,6 +105,23 @@ def test_a_new_index_on_a_full_disk_is_one_line_and_leaves_no_file(
     )
 
 
+def test_features_on_a_full_disk_is_one_line_and_leaves_the_index_as_it_was(
+    recorded_one_worker: Path, disk: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    logs = disk / "logs"
+    copy_episodes(recorded_one_worker, logs)
+    db = logs / "index.duckdb"
+    assert knotlog(capsys, "index", str(logs)).code == 0
+    before = snapshot(db)
+    filler = fill(disk)
+    run = knotlog(capsys, "features", "--db", str(db), "--kind", "traj")
+    assert run.code == 1 and run.out == ""
+    assert one_line(run.err).startswith(f"knotlog: cannot write to the index {db}: ")
+    filler.unlink()
+    assert snapshot(db) == before
+    assert knotlog(capsys, "features", "--db", str(db), "--kind", "traj").code == 0
+
+
 def test_review_save_on_a_full_disk_is_one_line_and_leaves_no_rrd(
     recorded_one_worker: Path, disk: Path
 ) -> None:

@@ -131,7 +131,11 @@ def open_index(db_path: Path) -> duckdb.DuckDBPyConnection:
             f"{db_path} is not a knotlog index (no {', '.join(sorted(missing))} table); "
             "make one with `knotlog index`"
         )
-    con.execute(FEATURES_DDL)
+    try:
+        con.execute(FEATURES_DDL)
+    except duckdb.Error as e:  # a full disk
+        con.close()
+        raise database.write_failed(db_path, e) from e
     return con
 
 
