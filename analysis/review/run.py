@@ -34,7 +34,7 @@ def _sink(args: argparse.Namespace, default_path: Path) -> output.Sink | str:
         if args.grpc_port == args.web_port:
             return f"--grpc-port and --web-port are both {args.grpc_port}; give two ports"
         if not serving.is_loopback(args.bind):
-            _warn(
+            warn(
                 f"--bind {args.bind}: the viewer and the recording are served beyond this "
                 f"machine, to every host that can reach {serving.reached(args.bind)} on ports "
                 f"{args.grpc_port} and {args.web_port}"
