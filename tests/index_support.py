@@ -4,6 +4,7 @@ the message classes (not with the indexer's code)."""
 
 from __future__ import annotations
 
+import io
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +16,7 @@ import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from mcap.reader import make_reader
+from mcap.writer import Writer
 
 from recorder.cli import main
 from schemas.generated.knotlog.step_result_pb2 import StepResult
@@ -45,6 +47,46 @@ def copy_episodes(source: Path, target: Path, count: int | None = None) -> list[
         shutil.copyfile(originals[i % len(originals)], path)
         out.append(path)
     return out
+
+
+def rewritten(
+    data: bytes,
+    *,
+    metadata: dict[str, str] | None = None,
+    dropped: tuple[str, ...] = (),
+    **options: Any,
+) -> bytes:
+    """An MCAP file's messages and metadata written again by the mcap library's `Writer`
+    (with these `Writer` options: compression, indexes, ...), its `episode` metadata
+    updated with `metadata`, without the messages of the `dropped` topics."""
+    reader = make_reader(io.BytesIO(data))
+    records = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    messages = [
+        (schema, channel, message)
+        for schema, channel, message in make_reader(io.BytesIO(data)).iter_messages(
+            log_time_order=False
+        )
+        if channel.topic not in dropped
+    ]
+    records["episode"].update(metadata or {})
+    out = io.BytesIO()
+    writer = Writer(out, **options)
+    writer.start(profile="", library="test")
+    channels: dict[int, int] = {}
+    for schema, channel, message in messages:
+        if channel.id not in channels:
+            assert schema is not None
+            schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
+            channels[channel.id] = writer.register_channel(
+                channel.topic, channel.message_encoding, schema_id, channel.metadata
+            )
+        writer.add_message(
+            channels[channel.id], message.log_time, message.data, message.publish_time
+        )
+    for name, values in records.items():
+        writer.add_metadata(name, values)
+    writer.finish()  # type: ignore[no-untyped-call]
+    return out.getvalue()
 
 
 @dataclass

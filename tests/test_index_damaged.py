@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from index_support import copy_episodes, knotlog, rows
+from index_support import copy_episodes, knotlog, rewritten, rows
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import Writer
@@ -123,39 +123,14 @@ def test_a_file_that_goes_bad_loses_its_rows_and_comes_back_when_fixed(
     assert rows(db, "SELECT count(*) FROM episodes") == [(len(files),)]
 
 
-def _with_metadata(source: Path, target: Path, **changes: str) -> None:
-    """`source` rewritten message by message, its `episode` metadata changed."""
-    with open(source, "rb") as f:
-        reader = make_reader(f)
-        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        f.seek(0)
-        messages = list(reader.iter_messages(log_time_order=False))
-    metadata["episode"].update(changes)
-    with open(target, "wb") as out:
-        writer = Writer(out)
-        writer.start(profile="", library="test")
-        channels: dict[int, int] = {}
-        for schema, channel, message in messages:
-            if channel.id not in channels:
-                assert schema is not None
-                schema_id = writer.register_schema(schema.name, schema.encoding, schema.data)
-                channels[channel.id] = writer.register_channel(
-                    channel.topic, channel.message_encoding, schema_id, channel.metadata
-                )
-            writer.add_message(
-                channels[channel.id], message.log_time, message.data, message.publish_time
-            )
-        for name, values in metadata.items():
-            writer.add_metadata(name, values)
-        writer.finish()  # type: ignore[no-untyped-call]
-
-
 def test_metadata_too_large_for_its_column_is_an_error_row_not_a_failed_run(
     recorded_one_worker: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     logs = tmp_path / "logs"
     files = copy_episodes(recorded_one_worker, logs)
-    _with_metadata(files[0], files[0], seed="99999999999999999999999")
+    files[0].write_bytes(
+        rewritten(files[0].read_bytes(), metadata={"seed": "99999999999999999999999"})
+    )
     run = knotlog(capsys, "index", str(logs))
     assert run.code == 0, run.err
     db = logs / "index.duckdb"
