@@ -383,24 +383,27 @@ def cloud_size(payload: bytes | memoryview) -> int:
     """Number of points of a foxglove.PointCloud, from its stride and the length of its
     `data` field, without reading the data."""
     at, stride, size = 0, 0, 0
-    while at < len(payload):
-        key, at = _read_varint(payload, at)
-        number, wire = key >> 3, key & 7
-        if wire == 0:
-            _, at = _read_varint(payload, at)
-        elif wire == 1:
-            at += 8
-        elif wire == 5:
-            if number == 4:  # point_stride, fixed32
-                (stride,) = struct.unpack_from("<I", payload, at)
-            at += 4
-        elif wire == 2:
-            length, at = _read_varint(payload, at)
-            if number == 6:  # data
-                size = length
-            at += length
-        else:
-            raise ValueError(f"cannot decode foxglove.PointCloud: wire type {wire}")
+    try:
+        while at < len(payload):
+            key, at = _read_varint(payload, at)
+            number, wire = key >> 3, key & 7
+            if wire == 0:
+                _, at = _read_varint(payload, at)
+            elif wire == 1:
+                at += 8
+            elif wire == 5:
+                if number == 4:  # point_stride, fixed32
+                    (stride,) = struct.unpack_from("<I", payload, at)
+                at += 4
+            elif wire == 2:
+                length, at = _read_varint(payload, at)
+                if number == 6:  # data
+                    size = length
+                at += length
+            else:
+                raise ValueError(f"cannot decode foxglove.PointCloud: wire type {wire}")
+    except (IndexError, struct.error):  # a varint or a fixed32 cut short
+        at = len(payload) + 1
     if at != len(payload):
         raise ValueError("cannot decode foxglove.PointCloud: truncated field")
     return size // stride if stride else 0

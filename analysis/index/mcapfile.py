@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from analysis.index.decode import unaligned
 from analysis.index.errors import DamagedFileError
+from analysis.index.inflate import Budget, decompress
 from analysis.index.spans import (
     MESSAGE_HEADER,
     NO_SPANS,
@@ -35,6 +36,7 @@ from analysis.index.spans import (
     OP_SCHEMA,
     Spans,
     indexed,
+    log_times,
     walk,
 )
 
@@ -85,6 +87,10 @@ class McapFile:
     statistics: Statistics | None = None
     _schemas: dict[int, tuple[str, str]] = field(default_factory=dict)  # id: name, encoding
     _decompressor: zstandard.ZstdDecompressor = field(default_factory=zstandard.ZstdDecompressor)
+    _budget: Budget = field(init=False)  # what its chunks may still inflate to
+
+    def __post_init__(self) -> None:
+        self._budget = Budget.of(len(self.data))
 
     @staticmethod
     def parse(data: Data) -> McapFile:
@@ -145,6 +151,9 @@ class McapFile:
         elif op == OP_CHUNK_INDEX:  # start/end time, chunk offset and length, index offsets
             fields = _Fields(buffer, start, end)
             _, _, chunk_start, _ = fields.fixed(_CHUNK_INDEX)
+            if chunk_start + 9 + _CHUNK_HEAD > len(self.data) or self.data[chunk_start] != OP_CHUNK:
+                why = f"a chunk index points at byte {chunk_start}, not at a chunk"
+                raise DamagedFileError("corrupt", why)
             offsets = fields.u16_u64_map() or None  # None: no index, walk the chunk
             self.chunks.append(ChunkRef(chunk_start + 9, offsets))
         elif op == OP_METADATA:
@@ -171,22 +180,9 @@ class McapFile:
         (length,) = struct.unpack_from("<Q", self.data, at + name_len)
         at += name_len + 8
         raw = memoryview(self.data)[at : at + length]  # a view: no copy
-        try:
-            if compression == "zstd":
-                records = self._decompressor.decompress(raw, max_output_size=size)
-            elif compression == "lz4":
-                import lz4.frame  # type: ignore[import-untyped]
-
-                records = lz4.frame.decompress(raw)
-            elif compression == "":
-                records = bytes(raw)
-            else:
-                raise DamagedFileError("corrupt", f"unknown chunk compression {compression!r}")
-        except zstandard.ZstdError as e:
-            why = f"chunk at byte {ref.offset} does not decompress ({e})"
-            raise DamagedFileError("corrupt", why) from e
-        if len(records) != size:
-            raise DamagedFileError("corrupt", f"chunk at byte {ref.offset} has the wrong size")
+        where = f"chunk at byte {ref.offset}"
+        self._budget.spend(size, where)
+        records = decompress(compression, raw, size, where=where, decompressor=self._decompressor)
         if crc and zlib.crc32(records) != crc:
             raise DamagedFileError("crc", f"CRC mismatch in the chunk at byte {ref.offset}")
         return records
@@ -204,12 +200,22 @@ class McapFile:
             if offset is None:
                 found[channel_id] = NO_SPANS
                 continue
-            op, _, found_id, size = struct.unpack_from("<BQHI", self.data, offset)
-            if op != OP_MESSAGE_INDEX or found_id != channel_id:
-                raise DamagedFileError("corrupt", f"bad message index at byte {offset}")
-            pairs = np.frombuffer(self.data, "<u8", count=size // 8, offset=offset + 15)
-            found[channel_id] = indexed(records, pairs.reshape(-1, 2).astype(np.int64))
+            found[channel_id] = indexed(records, self._message_index(offset, channel_id))
         return found
+
+    def _message_index(self, offset: int, channel_id: int) -> NDArray[np.uint64]:
+        """The (log time, offset) pairs of the channel's message index record at `offset`."""
+        if offset + 15 <= len(self.data):
+            op, _, found_id, size = struct.unpack_from("<BQHI", self.data, offset)
+            if (
+                op == OP_MESSAGE_INDEX
+                and found_id == channel_id
+                and size % 16 == 0
+                and offset + 15 + size <= len(self.data)
+            ):
+                pairs = np.frombuffer(self.data, "<u8", size // 8, offset + 15)
+                return pairs.reshape(-1, 2)
+        raise DamagedFileError("corrupt", f"bad message index at byte {offset}")
 
     def messages(self, channel_ids: set[int]) -> Messages:
         """Every chunk read (decompressed, CRC-checked) into one buffer, and where the
@@ -259,15 +265,10 @@ class McapFile:
                 offset = ref.message_indexes.get(channel_id)
                 if offset is None:
                     continue
-                op, _, found_id, size = struct.unpack_from("<BQHI", self.data, offset)
-                if op != OP_MESSAGE_INDEX or found_id != channel_id:
-                    raise DamagedFileError("corrupt", f"bad message index at byte {offset}")
-                try:
-                    entries = np.frombuffer(self.data, "<u8", size // 8, offset + 15)
-                except ValueError as e:
-                    raise DamagedFileError("corrupt", f"bad message index at byte {offset}") from e
-                block = np.empty((size // 16, 4), np.int64)
-                block[:, :2] = entries[: 2 * (size // 16)].reshape(-1, 2)
+                pairs = self._message_index(offset, channel_id)
+                block = np.empty((len(pairs), 4), np.int64)
+                block[:, 0] = log_times(pairs[:, 0])
+                block[:, 1] = pairs[:, 1]
                 block[:, 1] += start
                 block[:, 2], block[:, 3] = start, end
                 blocks.append(block)
@@ -291,8 +292,8 @@ def _parse_complete(data: Data) -> McapFile:
     if op != OP_FOOTER or length != _FOOTER_SIZE - 9:
         return _parse_stream(data, complete=False)  # no footer: torn inside the summary
     data_end_at = (summary_start or footer_at) - _DATA_END_SIZE
-    op, _, data_crc = struct.unpack_from("<BQI", data, data_end_at)
-    if op != OP_DATA_END:
+    op, length, data_crc = struct.unpack_from("<BQI", data, data_end_at)
+    if op != OP_DATA_END or length != _DATA_END_SIZE - 9:  # neither is under a CRC
         raise DamagedFileError("corrupt", "no data end record before the summary")
     view = memoryview(data)  # slices of a view copy nothing
     if data_crc and zlib.crc32(view[:data_end_at]) != data_crc:
@@ -338,6 +339,7 @@ def _records(data: Data, start: int, end: int) -> list[tuple[int, int, int]]:
 _STATISTICS = struct.Struct("<QHIIIIQQ")  # message count ... message end time
 _CHUNK_INDEX = struct.Struct("<QQQQ")  # message start, end time, chunk offset, length
 _TWO_U16 = struct.Struct("<HH")
+_CHUNK_HEAD = 8 + 8 + 8 + 4 + 4 + 8  # a chunk's content up to its records, compression ""
 
 
 class _Fields:

@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import pyarrow as pa
+from google.protobuf.message import DecodeError
 
 from analysis.index import decode, rows
 from analysis.index.errors import DamagedFileError
@@ -99,6 +100,10 @@ def scan_parts(
             (StepResult.FromString(p) for p in column(topics.STEP_RESULT).payloads()),
             key=lambda r: r.index,
         )
+        for r in results:  # what goes into INTEGER and BIGINT columns must fit them
+            _in_range("a step result's index", r.index, bits=32)
+            _in_range("a step result's start_time_ns", r.start_time_ns, bits=64)
+            _in_range("a step result's end_time_ns", r.end_time_ns, bits=64)
         infos = [EpisodeInfo.FromString(p) for p in column(topics.EPISODE_INFO).payloads()]
         scene = column(topics.SCENE_POINTS)
         scene_sizes = [decode.cloud_size(p) for p in scene.views()]
@@ -106,15 +111,15 @@ def scan_parts(
         cloud_rows = rows.clouds(results, episode_id, scene) if clouds else None
         states = {g: column(t) for g, t in topics.GRIPPER_STATES.items()}
         trajectory = rows.trajectories(results, column(topics.GRIPPER_TRANSFORMS), states)
-    except ValueError as e:  # includes protobuf's DecodeError
+    except (ValueError, DecodeError) as e:
         raise DamagedFileError("corrupt", f"undecodable message ({e})") from e
     if file.statistics is not None:
-        counts = defaultdict(int, file.statistics.channel_message_counts)
-        n_messages, start, end = (
-            file.statistics.message_count,
-            file.statistics.message_start_time,
-            file.statistics.message_end_time,
-        )
+        statistics = file.statistics
+        counts = defaultdict(int, statistics.channel_message_counts)
+        _in_range("a channel's message count", max(counts.values(), default=0), bits=64)
+        n_messages = _in_range("the message count", statistics.message_count, bits=64)
+        start = _in_range("the message start time", statistics.message_start_time, bits=64)
+        end = _in_range("the message end time", statistics.message_end_time, bits=64)
     else:
         seen = [s.times for s in found.spans.values() if len(s.times)]
         n_messages = sum(counts.values())
@@ -164,12 +169,16 @@ def scan_parts(
 
 
 def _int(meta: Mapping[str, str], key: str, *, bits: int) -> int | None:
-    """A whole number of the `episode` metadata, None when absent or not a number; one
-    too large for its column makes the file damaged (rather than failing its batch)."""
+    """A whole number of the `episode` metadata, None when absent or not a number."""
     text = meta.get(key)
     if text is None or not text.lstrip("-").isdigit():
         return None
-    value = int(text)
+    return _in_range(f"episode metadata {key}", int(text), bits=bits)
+
+
+def _in_range(what: str, value: int, *, bits: int) -> int:
+    """`value`, for a column of `bits`-bit signed integers: one too large for it makes the
+    file damaged (rather than failing the batch of files it is written in)."""
     if not -(2 ** (bits - 1)) <= value < 2 ** (bits - 1):
-        raise DamagedFileError("corrupt", f"episode metadata {key} = {text} is out of range")
+        raise DamagedFileError("corrupt", f"{what} = {value} is out of range")
     return value

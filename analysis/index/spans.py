@@ -36,8 +36,18 @@ class Spans:
 NO_SPANS = Spans(*(np.zeros(0, np.int64) for _ in range(3)))
 
 
-def indexed(records: bytes, pairs: NDArray[np.int64]) -> Spans:
-    offsets = pairs[:, 1]
+def log_times(times: NDArray[np.uint64]) -> NDArray[np.int64]:
+    """Messages' log times (MCAP's u64) as the index holds them (BIGINT ns), checked."""
+    if len(times) and int(times.max()) >= 2**63:
+        raise DamagedFileError(
+            "corrupt", f"a message's log time, {int(times.max())} ns, is beyond the index's range"
+        )
+    return times.astype(np.int64)
+
+
+def indexed(records: bytes, pairs: NDArray[np.uint64]) -> Spans:
+    """The messages a chunk's message index lists ((log time, offset) pairs), checked."""
+    times, offsets = log_times(pairs[:, 0]), pairs[:, 1].astype(np.int64)
     array = np.frombuffer(records, np.uint8)
     if len(offsets) and (offsets.max() + MESSAGE_HEADER > len(array) or offsets.min() < 0):
         raise DamagedFileError("corrupt", "message index points outside its chunk")
@@ -45,9 +55,9 @@ def indexed(records: bytes, pairs: NDArray[np.int64]) -> Spans:
         raise DamagedFileError("corrupt", "message index does not point at messages")
     lengths = np.ascontiguousarray(array[offsets[:, None] + np.arange(1, 9)]).view("<u8")[:, 0]
     ends = offsets + 9 + lengths.astype(np.int64)
-    if len(ends) and ends.max() > len(array):
+    if len(ends) and (ends.max() > len(array) or (lengths < MESSAGE_HEADER - 9).any()):
         raise DamagedFileError("corrupt", "a message runs past the end of its chunk")
-    return Spans(pairs[:, 0], offsets + MESSAGE_HEADER, ends)
+    return Spans(times, offsets + MESSAGE_HEADER, ends)
 
 
 def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, Spans]:
@@ -60,6 +70,8 @@ def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, S
         if at + 9 + length > size:
             raise DamagedFileError("corrupt", "a record runs past the end of its chunk")
         if op == OP_MESSAGE:
+            if length < MESSAGE_HEADER - 9:
+                raise DamagedFileError("corrupt", "a message record shorter than its header")
             channel_id, _, log_time = unpack("<HIQ", records, at + 9)
             times, starts, ends = found.setdefault(channel_id, ([], [], []))
             times.append(log_time)
@@ -69,6 +81,8 @@ def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, S
             on_definition(op, at + 9, at + 9 + length, records)
         at += 9 + length
     return {
-        channel_id: Spans(*(np.array(column, np.int64) for column in columns))
-        for channel_id, columns in found.items()
+        channel_id: Spans(
+            log_times(np.array(times, np.uint64)), np.array(starts, np.int64), np.array(ends)
+        )
+        for channel_id, (times, starts, ends) in found.items()
     }
