@@ -56,3 +56,11 @@ def recorded_one_worker(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def recorded_two_workers(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _record(tmp_path_factory.mktemp("w2") / "logs", 2)
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """After a long fuzz run (`just test-all`): how many inputs it tried, and its seed."""
+    fuzz = sys.modules.get("fuzz_support")
+    line = fuzz.summary() if fuzz is not None else None
+    if line:
+        terminalreporter.write_line(line)
