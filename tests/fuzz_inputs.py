@@ -156,7 +156,9 @@ def generated(draw: st.DrawFn) -> Generated:
     fields (a record, string or map length, a chunk size, a count, an offset) lying."""
     messages = draw(st.lists(_message(), max_size=10))
     options = {
+        "chunked": draw(st.integers(0, 9)) > 0,  # one in ten: messages outside chunks
         "chunk_messages": draw(st.integers(1, 6)),
+        "chunk_index": draw(st.booleans()),
         "compression": draw(st.sampled_from(["", "zstd", "lz4"])),
         "zstd_content_size": draw(st.booleans()),
         "message_index": draw(st.booleans()),

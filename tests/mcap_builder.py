@@ -90,7 +90,9 @@ def fields(messages: list[Message], **options: Any) -> Counter[str]:
 def written(
     messages: list[Message],
     *,
+    chunked: bool = True,
     chunk_messages: int = 4,
+    chunk_index: bool = True,
     compression: str = "zstd",
     zstd_content_size: bool = True,
     message_index: bool = True,
@@ -98,9 +100,10 @@ def written(
     metadata: dict[str, str] | None = None,
     lie: Lie | None = None,
 ) -> _Writer:
-    """The file: `chunk_messages` messages to a chunk, compressed with `compression` ("",
-    "zstd", "lz4"), each chunk's messages in message index records or not, a statistics
-    record or not, `metadata` in the `episode` metadata record, and the `lie`."""
+    """The file: `chunk_messages` messages to a chunk (`chunked`; or none in chunks),
+    compressed with `compression` ("", "zstd", "lz4"), chunk index records in the summary
+    or not, each chunk's messages in message index records or not, a statistics record or
+    not, `metadata` in the `episode` metadata record, and the `lie`."""
     w = _Writer(lie)
     episode = {"schema_version": str(SCHEMA_VERSION), "seed": "7", **(metadata or {})}
     w.out += MAGIC + w.record(
@@ -108,7 +111,9 @@ def written(
     )
     w.out += b"".join(_definitions(w, "data"))
     chunk_indexes, counts = [], Counter[int]()
-    for first in range(0, len(messages), chunk_messages):
+    if not chunked:
+        w.out += b"".join(_message(w, m, counts) for m in messages)
+    for first in range(0, len(messages) if chunked else 0, chunk_messages):
         chunk_indexes.append(
             _chunk(
                 w,
@@ -146,7 +151,7 @@ def written(
         w.int("metadata_index.length", "<Q", metadata_length),
         w.prefixed("metadata_index.name", b"episode"),
     )
-    w.out += b"".join(chunk_indexes)
+    w.out += b"".join(chunk_indexes) if chunk_index else b""
     footer_at = len(w.out)
     w.out += bytes([0x02]) + struct.pack("<Q", 20)
     w.out += w.int("footer.summary_start", "<Q", summary_at) + struct.pack("<Q", 0)
@@ -181,6 +186,13 @@ def _definitions(w: _Writer, where: str) -> list[bytes]:
     return out
 
 
+def _message(w: _Writer, m: Message, counts: Counter[int]) -> bytes:
+    channel = CHANNELS[m.topic]
+    counts[channel] += 1
+    header = struct.pack("<HIQQ", channel, 0, m.log_time, m.log_time)
+    return w.record("message", 0x05, header, m.data)
+
+
 def _chunk(
     w: _Writer,
     messages: list[Message],
@@ -193,12 +205,8 @@ def _chunk(
     """Writes a chunk and its message indexes; returns its chunk index record."""
     records, offsets = bytearray(), dict[int, list[tuple[int, int]]]()
     for m in messages:
-        channel = CHANNELS[m.topic]
-        counts[channel] += 1
-        offsets.setdefault(channel, []).append((m.log_time, len(records)))
-        records += w.record(
-            "message", 0x05, struct.pack("<HIQQ", channel, 0, m.log_time, m.log_time), m.data
-        )
+        offsets.setdefault(CHANNELS[m.topic], []).append((m.log_time, len(records)))
+        records += _message(w, m, counts)
     if compression == "zstd":
         size = w.int("zstd.content_size", "<Q", len(records))
         packed = _zstd(bytes(records), struct.unpack("<Q", size)[0] if content_size else None)

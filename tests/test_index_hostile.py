@@ -175,3 +175,25 @@ def test_a_data_end_record_of_the_wrong_length_is_damage() -> None:
     # its length is under no CRC (the data section's ends before it, the summary's after)
     error = _damage(episode_file([STEP_MESSAGE], lie=("data_end.record_length", 0, 5)))
     assert error.kind == "corrupt" and "no data end record" in error.message
+
+
+def _steps(data: bytes) -> int:
+    found = scan(memoryview(data), FileIdentity("valid.mcap", len(data), 0, "0"), 1)
+    assert found.status == "ok"
+    return found.rows["steps"].num_rows
+
+
+def test_a_file_without_chunk_indexes_is_read_through_its_chunks() -> None:
+    # the mcap library reads such a file linearly; the index made it "unparsable chunk
+    # (IndexError: list index out of range)"
+    messages = [Message(topics.STEP_RESULT.name, i, STEP) for i in range(3)]
+    assert _steps(episode_file(messages, chunk_index=False)) == 3
+
+
+def test_a_file_with_no_messages_is_an_episode_of_no_steps() -> None:
+    assert _steps(episode_file([])) == 0
+
+
+def test_messages_outside_chunks_are_not_indexed_as_an_episode_without_them() -> None:
+    error = _damage(episode_file([STEP_MESSAGE], chunked=False))
+    assert error.kind == "not_knotlog" and "1 messages outside chunks" in error.message

@@ -85,6 +85,7 @@ class McapFile:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     chunks: list[ChunkRef] = field(default_factory=list)
     statistics: Statistics | None = None
+    loose_messages: int = 0  # outside chunks, seen (without a summary): not read
     _schemas: dict[int, tuple[str, str]] = field(default_factory=dict)  # id: name, encoding
     _decompressor: zstandard.ZstdDecompressor = field(default_factory=zstandard.ZstdDecompressor)
     _budget: Budget = field(init=False)  # what its chunks may still inflate to
@@ -231,7 +232,9 @@ class McapFile:
         wanted = sorted(channel_ids)
         counts: dict[int, int] = {}
         spans: dict[int, list[Spans]] = {c: [] for c in wanted}
-        if all(ref.walked is None and ref.message_indexes is not None for ref in self.chunks):
+        if not chunks:
+            groups = []
+        elif all(ref.walked is None and ref.message_indexes is not None for ref in self.chunks):
             groups = [list(range(len(chunks)))]  # the common case: all message indexes at once
         else:
             groups = [[i] for i in range(len(chunks))]  # chunk by chunk, in order
@@ -306,6 +309,8 @@ def _parse_complete(data: Data) -> McapFile:
     summary_end = summary_offsets or footer_at
     for op, start, end in _records(data, summary_start, summary_end):
         file._record(op, start, end)
+    if not file.chunks:  # no chunk index to find them by: read the data section
+        return _parse_stream(data, complete=True)
     return file
 
 
@@ -317,6 +322,7 @@ def _parse_stream(data: Data, *, complete: bool) -> McapFile:
         if op in (OP_DATA_END, OP_FOOTER):
             break
         file._record(op, start, end)
+        file.loose_messages += op == OP_MESSAGE
         if op == OP_CHUNK:
             ref = file.chunks[-1]
             ref.records = file.read_chunk(ref)

@@ -76,6 +76,12 @@ def scan_parts(
             f"MCAP file that is not a knotlog episode (no {topics.METADATA_NAME!r} metadata "
             f"and {topics.STEP_RESULT.name} channel; channels: {described or 'none'})",
         )
+    if file.loose_messages:
+        raise DamagedFileError(
+            "not_knotlog",
+            f"MCAP file with {file.loose_messages} messages outside chunks (knotlog writes "
+            "its messages in chunks, the only ones this index reads)",
+        )
     version = meta.get("schema_version", "")
     if version != str(SCHEMA_VERSION):
         raise DamagedFileError(
