@@ -132,10 +132,29 @@ _PAYLOADS: dict[str, st.SearchStrategy[Any]] = {
 }
 
 
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while value >= 0x80:
+        out.append(value & 0x7F | 0x80)
+        value >>= 7
+    return bytes([*out, value])
+
+
+# Protobuf-shaped bytes: fields of any number and wire type, each with a varint (a value or
+# a length, any of 64 bits) and some bytes after it, whether they fit or not.
+_FIELDS = st.lists(
+    st.tuples(
+        st.integers(0, 20), st.integers(0, 7), _U64 | st.integers(0, 20), st.binary(max_size=9)
+    ),
+    max_size=6,
+).map(lambda fields: b"".join(_varint(n << 3 | w) + _varint(v) + b for n, w, v, b in fields))
+
+
 @st.composite
 def _message(draw: st.DrawFn) -> Message:
     topic = draw(st.sampled_from(sorted(_PAYLOADS)))
-    payload = draw(_PAYLOADS[topic].map(lambda m: m.SerializeToString()) | st.binary(max_size=40))
+    valid = _PAYLOADS[topic].map(lambda m: m.SerializeToString())
+    payload = draw(valid | _FIELDS | st.binary(max_size=40))
     return Message(topic, draw(_U64 | st.integers(0, 10**6)), payload)
 
 

@@ -5,12 +5,14 @@ library cannot read with its CRC checks (the inputs: `fuzz_inputs`)."""
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import random
+import signal
 import tracemalloc
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +71,29 @@ def budgets(short: int, long: int) -> list[Any]:
     ]
 
 
+TIME_LIMIT_S = 10.0  # per file: the largest real one here takes 50 ms
+
+
+class TookTooLong(BaseException):  # not an Exception: nothing may catch it as damage
+    pass
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float) -> Iterator[None]:
+    """Raise TookTooLong in what runs longer than `seconds` (SIGALRM: main thread only)."""
+
+    def expired(signum: int, frame: object) -> None:
+        raise TookTooLong(f"took more than {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
 @dataclass(frozen=True)
 class Indexed:
     status: str  # "ok", "recovered" or "error"
@@ -81,14 +106,15 @@ def index_bytes(data: bytes, run: str, *, clouds: bool = False) -> Indexed:
     identity = FileIdentity("fuzz.mcap", len(data), 0, "0")
     tracemalloc.start()
     try:
-        try:
-            found = scan(memoryview(data), identity, 1, clouds=clouds)
-        except DamagedFileError as e:
-            assert e.kind in ERROR_KINDS, e.kind
-            assert e.message and "\n" not in e.message.strip(), repr(e.message)
-            outcome = ("error", e.kind)
-        else:
-            outcome = (found.status, None)
+        with time_limit(TIME_LIMIT_S):
+            try:
+                found = scan(memoryview(data), identity, 1, clouds=clouds)
+            except DamagedFileError as e:
+                assert e.kind in ERROR_KINDS, e.kind
+                assert e.message and "\n" not in e.message.strip(), repr(e.message)
+                outcome = ("error", e.kind)
+            else:
+                outcome = (found.status, None)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

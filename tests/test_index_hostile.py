@@ -10,6 +10,7 @@ import tracemalloc
 import lz4.frame  # type: ignore[import-untyped]
 import numpy as np
 import pytest
+from fuzz_support import time_limit
 from mcap_builder import Lie, Message, episode_file
 from mcap_layout import without_crcs
 
@@ -197,3 +198,15 @@ def test_a_file_with_no_messages_is_an_episode_of_no_steps() -> None:
 def test_messages_outside_chunks_are_not_indexed_as_an_episode_without_them() -> None:
     error = _damage(episode_file([STEP_MESSAGE], chunked=False))
     assert error.kind == "not_knotlog" and "1 messages outside chunks" in error.message
+
+
+@pytest.mark.parametrize("topic", [topics.GRIPPER_TRANSFORMS, topics.GRIPPER_STATES["left"]])
+def test_a_field_length_of_2_to_the_63_is_damage_not_a_walk_back_forever(
+    topic: topics.Topic,
+) -> None:
+    # field 1, length-delimited, of length 2**64 - 11 (-11 as an int64) in a 10-byte
+    # varint: its end was the field's own start, so it was read again and again
+    payload = b"\x0a" + b"\xf5" + b"\xff" * 8 + b"\x01"
+    with time_limit(10):
+        error = _damage(episode_file([Message(topic.name, 1, payload)]))
+    assert error.kind == "corrupt" and "field length out of range" in error.message

@@ -246,6 +246,8 @@ def fields(
                 value_end[nested] = value_start[nested] + length
         if (value_end > live_ends).any():
             raise ValueError("truncated field")
+        if (value_end < value_start).any():  # a length of 2**63 or more, read as negative,
+            raise ValueError("field length out of range")  # would walk back: forever
         rounds.append((live, key, value_start, value_end))
         more = value_end < live_ends
         live, at, live_ends = live[more], value_end[more], live_ends[more]
