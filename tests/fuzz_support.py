@@ -14,7 +14,7 @@ import tracemalloc
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -27,9 +27,10 @@ from analysis.index.scan import FileIdentity, scan
 from analysis.index.tables import ERROR_KINDS
 
 # What indexing a file may hold at once: its chunks decompressed (at most MAX_INFLATION
-# times its size) twice over (chunk by chunk, then joined), a few times the file in
-# arrays, and a fixed allowance for the interpreter's own.
-_PER_BYTE, _FIXED = 2 * MAX_INFLATION + 16, 16 << 20
+# times its size), one by one and joined, and a few machine integers per message (fewer
+# bytes than its record) as it is walked and made rows: under 4 times what the chunks
+# inflate to (a bomb of empty messages comes to 3.6), and a fixed allowance.
+_PER_BYTE, _FIXED = 4 * MAX_INFLATION + 16, 16 << 20
 
 # Budgets: `just test` runs a few hundred examples, derandomized (the same inputs every
 # run); the slow tests (`just test-all`) over 100,000, from a seed printed at the end of
@@ -71,6 +72,7 @@ def budgets(short: int, long: int) -> list[Any]:
     ]
 
 
+T = TypeVar("T")
 TIME_LIMIT_S = 10.0  # per file: the largest real one here takes 50 ms
 
 
@@ -94,6 +96,16 @@ def time_limit(seconds: float) -> Iterator[None]:
         signal.signal(signal.SIGALRM, previous)
 
 
+def held(run: Callable[[], T]) -> tuple[T, int]:
+    """What `run()` returns, and the most memory it held meanwhile (tracemalloc)."""
+    tracemalloc.start()
+    try:
+        out = run()
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
 @dataclass(frozen=True)
 class Indexed:
     status: str  # "ok", "recovered" or "error"
@@ -104,20 +116,18 @@ def index_bytes(data: bytes, run: str, *, clouds: bool = False) -> Indexed:
     """Index the file's content as `knotlog index` does (`--clouds`: `clouds`), checking
     what it may do."""
     identity = FileIdentity("fuzz.mcap", len(data), 0, "0")
-    tracemalloc.start()
-    try:
+
+    def indexed() -> tuple[str, str | None]:
         with time_limit(TIME_LIMIT_S):
             try:
                 found = scan(memoryview(data), identity, 1, clouds=clouds)
             except DamagedFileError as e:
                 assert e.kind in ERROR_KINDS, e.kind
                 assert e.message and "\n" not in e.message.strip(), repr(e.message)
-                outcome = ("error", e.kind)
-            else:
-                outcome = (found.status, None)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+                return ("error", e.kind)
+            return (found.status, None)
+
+    outcome, peak = held(indexed)
     bound = _PER_BYTE * len(data) + _FIXED
     assert peak <= bound, f"{peak} bytes held indexing {len(data)} bytes (bound {bound})"
     tried[run, outcome[1] or outcome[0]] += 1

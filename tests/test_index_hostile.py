@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import contextlib
 import struct
-import tracemalloc
 
 import lz4.frame  # type: ignore[import-untyped]
 import numpy as np
 import pytest
-from fuzz_support import time_limit
+from fuzz_support import held, time_limit
 from mcap_builder import Lie, Message, episode_file
 from mcap_layout import without_crcs
 
@@ -101,12 +100,7 @@ def _lz4_claiming(size: int) -> bytes:
     ids=["chunk", "zstd frame", "lz4 frame"],
 )
 def test_a_hostile_chunk_size_allocates_nothing_large(data: bytes) -> None:
-    tracemalloc.start()
-    try:
-        error = _damage(data)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    error, peak = held(lambda: _damage(data))
     assert error.kind == "corrupt" and peak < 1 << 20
 
 
@@ -210,3 +204,14 @@ def test_a_field_length_of_2_to_the_63_is_damage_not_a_walk_back_forever(
     with time_limit(10):
         error = _damage(episode_file([Message(topic.name, 1, payload)]))
     assert error.kind == "corrupt" and "field length out of range" in error.message
+
+
+def test_walking_a_chunk_holds_less_than_its_records() -> None:
+    # a chunk of empty messages (31 bytes each), as a decompression bomb would inflate to:
+    # walked into lists of Python ints, its messages' times and offsets held 3.6 times
+    # the records (now 1.05), so indexing such a file held 4.7 times what its chunks
+    # inflated to (now 3.6)
+    records = b"".join(_message_record(1, i % 7, b"") for i in range(100_000))
+    found, peak = held(lambda: walk(records))
+    assert len(found[1].times) == 100_000
+    assert peak < 1.5 * len(records)

@@ -5,6 +5,7 @@ records (`walk`), and their payloads gathered end to end (`Spans.joined`)."""
 from __future__ import annotations
 
 import struct
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -62,8 +63,10 @@ def indexed(records: bytes, pairs: NDArray[np.uint64]) -> Spans:
 
 def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, Spans]:
     """Every channel's messages in a chunk; its schema and channel records go to
-    `on_definition(opcode, start, end, records)`."""
-    found: dict[int, tuple[list[int], list[int], list[int]]] = {}
+    `on_definition(opcode, start, end, records)`. The messages' times and offsets are
+    gathered in arrays of machine integers (24 bytes a message, fewer than its record's
+    31 or more), not lists of Python ints (some 100)."""
+    found: dict[int, tuple[array[int], array[int], array[int]]] = {}
     at, size, unpack = 0, len(records), struct.unpack_from
     while at + 9 <= size:
         op, length = unpack("<BQ", records, at)
@@ -73,7 +76,10 @@ def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, S
             if length < MESSAGE_HEADER - 9:
                 raise DamagedFileError("corrupt", "a message record shorter than its header")
             channel_id, _, log_time = unpack("<HIQ", records, at + 9)
-            times, starts, ends = found.setdefault(channel_id, ([], [], []))
+            columns = found.get(channel_id)
+            if columns is None:
+                columns = found[channel_id] = (array("Q"), array("q"), array("q"))
+            times, starts, ends = columns
             times.append(log_time)
             starts.append(at + MESSAGE_HEADER)
             ends.append(at + 9 + length)
@@ -82,7 +88,9 @@ def walk(records: bytes, on_definition: Definition | None = None) -> dict[int, S
         at += 9 + length
     return {
         channel_id: Spans(
-            log_times(np.array(times, np.uint64)), np.array(starts, np.int64), np.array(ends)
+            log_times(np.frombuffer(times, np.uint64)),
+            np.frombuffer(starts, np.int64),
+            np.frombuffer(ends, np.int64),
         )
         for channel_id, (times, starts, ends) in found.items()
     }
