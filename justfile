@@ -53,7 +53,7 @@ test-both *ARGS:
     if [ -n "$failed" ]; then echo "test-both: failed with:$failed" >&2; exit 1; fi
 
 # Every test, including the slow ones: the fuzz tests' long run among them (over 100,000
-# hostile inputs, about half an hour; its seed is printed at the end, KNOTLOG_FUZZ_SEED=N
+# hostile inputs, about 20 minutes; its seed is printed at the end, KNOTLOG_FUZZ_SEED=N
 # repeats it).
 test-all *ARGS:
     {{py}} -m pytest -q -m "" {{ARGS}}
