@@ -24,8 +24,9 @@ from pathlib import Path
 
 import duckdb
 
-from analysis.index.database import database_name
+from analysis.index import database
 from recorder.exceptions import KnotlogError
+from recorder.terminal import one_line
 
 # PRAGMAs that only read: the index's tables, their columns and storage, the database's size,
 # and facts about DuckDB itself. Any other PRAGMA (settings, profiling, checkpoints, ...) is
@@ -64,31 +65,14 @@ class SqlError(KnotlogError):
     """The statement failed or was refused (exit status 2)."""
 
 
-def _one_line(error: BaseException) -> str:
-    return " ".join(str(error).split())
-
-
 def connect(db_path: Path, *, allow_files: bool = False) -> duckdb.DuckDBPyConnection:
     """The index at `db_path`, read-only and locked down as the module says; one-line
     `KnotlogError`s for a missing index or one being written by another process."""
     if not db_path.is_file():
         raise KnotlogError(f"no index at {db_path}; make one with `knotlog index`")
     # Given at connect time, so they hold from the first statement; the lock comes after.
-    config: dict[str, str | bool | int | float | list[str]] = {
-        **_LOCKED_DOWN,
-        "enable_external_access": allow_files,
-    }
-    try:
-        con = duckdb.connect(database_name(db_path), read_only=True, config=config)
-    except duckdb.IOException as e:
-        if "lock" in str(e).lower():
-            raise KnotlogError(
-                f"the index {db_path} is being written by another process; "
-                "try again when it finishes"
-            ) from e
-        raise KnotlogError(f"cannot open the index {db_path}: {_one_line(e)}") from e
-    except duckdb.Error as e:
-        raise KnotlogError(f"cannot open the index {db_path}: {_one_line(e)}") from e
+    config: database.DuckDBConfig = {**_LOCKED_DOWN, "enable_external_access": allow_files}
+    con = database.connect(db_path, read_only=True, config=config)
     con.execute("SET lock_configuration = true")  # last: from here on no setting changes
     return con
 
@@ -163,7 +147,7 @@ def statements(con: duckdb.DuckDBPyConnection, sql: str) -> list[duckdb.Statemen
     try:
         parsed = con.extract_statements(sql)
     except duckdb.Error as e:
-        raise SqlError(_one_line(e)) from e
+        raise SqlError(one_line(e)) from e
     if not parsed:
         raise SqlError("no SQL statement given")
     for statement in parsed:
@@ -174,7 +158,7 @@ def statements(con: duckdb.DuckDBPyConnection, sql: str) -> list[duckdb.Statemen
 def sql_error(error: duckdb.Error, *, files_hint: str = "") -> SqlError:
     """The one-line `SqlError` for a DuckDB error met while running checked statements;
     what the locked connection stopped reads `refused: ...`."""
-    message = _one_line(error)
+    message = one_line(error)
     if isinstance(error, duckdb.PermissionException):
         return SqlError(f"refused: {message}{files_hint}")
     if "read-only" in message:

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
-import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from conftest import run_knotlog
+from disk_support import tmpfs
 from index_support import copy_episodes, knotlog, rows, snapshot
 
 from recorder import output_files
@@ -27,19 +26,8 @@ DISK_SIZE = "8m"
 @pytest.fixture
 def disk(tmp_path: Path) -> Iterator[Path]:
     """An empty tmpfs of `DISK_SIZE`, unmounted after the test."""
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("mounting a small tmpfs needs root")
-    where = tmp_path / "disk"
-    where.mkdir()
-    command = ["mount", "-t", "tmpfs", "-o", f"size={DISK_SIZE}", "tmpfs", str(where)]
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
-    if done.returncode:
-        pytest.skip(f"cannot mount a tmpfs: {done.stderr.strip()}")
-    try:
+    with tmpfs(tmp_path / "disk", size=DISK_SIZE) as where:
         yield where
-    finally:
-        if subprocess.run(["umount", str(where)], check=False).returncode:
-            subprocess.run(["umount", "-l", str(where)], check=False)
 
 
 def fill(folder: Path) -> Path:

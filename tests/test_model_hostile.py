@@ -12,7 +12,6 @@ import json
 import os
 import re
 import struct
-import subprocess
 import tracemalloc
 import zipfile
 from collections.abc import Callable, Iterator
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 from conftest import MEMORY_CAP, run_knotlog
+from disk_support import tmpfs
 from index_support import knotlog
 from learn_support import trained_model
 
@@ -276,18 +276,7 @@ def test_saving_onto_a_folder_is_one_line_and_leaves_no_temporary(
 @pytest.fixture
 def full_disk(tmp_path: Path) -> Iterator[Path]:
     """A 64 kB tmpfs filled to the last byte; skipped unless root may mount one."""
-    if os.geteuid() != 0:
-        pytest.skip("mounting a tmpfs needs root")
-    mount = tmp_path / "full"
-    mount.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)],
-        capture_output=True,
-        check=False,
-    )
-    if done.returncode:
-        pytest.skip(f"cannot mount a tmpfs: {done.stderr.decode().strip()}")
-    try:
+    with tmpfs(tmp_path / "full", size="64k") as mount:
         with (mount / "filler").open("wb", buffering=0) as f:
             try:
                 while True:
@@ -295,8 +284,6 @@ def full_disk(tmp_path: Path) -> Iterator[Path]:
             except OSError:
                 pass
         yield mount
-    finally:
-        subprocess.run(["umount", str(mount)], check=True)
 
 
 def test_train_on_a_full_disk_is_one_line_and_leaves_no_temporary(

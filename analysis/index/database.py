@@ -1,5 +1,6 @@
 """What every command that opens the index database shares: the name DuckDB is given
-for its path, and transactions that end cleanly when a write fails."""
+for its path, the connection with its one-line errors, and transactions that end cleanly
+when a write fails."""
 
 from __future__ import annotations
 
@@ -29,6 +30,38 @@ def database_name(path: Path) -> str:
     return name
 
 
+DuckDBConfig = dict[str, str | bool | int | float | list[str]]
+
+
+def connect(
+    path: Path,
+    *,
+    read_only: bool = False,
+    config: DuckDBConfig | None = None,
+    shown: Path | None = None,
+) -> duckdb.DuckDBPyConnection:
+    """DuckDB's connection to the index at `path`; one-line `KnotlogError`s for a path it
+    cannot take, an index another process holds, or any other failure to open, naming
+    `shown` (default `path`: another name for a temporary file)."""
+    shown = path if shown is None else shown
+    try:
+        return duckdb.connect(database_name(path), read_only=read_only, config=config or {})
+    except duckdb.IOException as e:
+        if "lock" in str(e).lower():
+            holder = "being written by" if read_only else "in use by"
+            raise KnotlogError(
+                f"the index {printable(shown)} is {holder} another process; "
+                "try again when it finishes"
+            ) from e
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
+    except duckdb.Error as e:
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())
+
+
 @contextlib.contextmanager
 def transaction(con: duckdb.DuckDBPyConnection) -> Iterator[None]:
     """`with transaction(con): ...` commits the block's statements, or rolls them back
@@ -46,5 +79,4 @@ def transaction(con: duckdb.DuckDBPyConnection) -> Iterator[None]:
 
 def write_failed(path: Path, error: duckdb.Error) -> KnotlogError:
     """The one-line error of a write to the index at `path` that DuckDB refused."""
-    why = " ".join(str(error).split())
-    return KnotlogError(f"cannot write to the index {printable(path)}: {why}")
+    return KnotlogError(f"cannot write to the index {printable(path)}: {_one_line(error)}")

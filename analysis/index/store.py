@@ -55,16 +55,9 @@ def open_for_writing(path: Path, *, shown: Path | None = None) -> duckdb.DuckDBP
     shown = path if shown is None else shown
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        con = duckdb.connect(database.database_name(path))
-    except duckdb.IOException as e:
-        if "lock" in str(e).lower():
-            raise KnotlogError(
-                f"the index {printable(shown)} is in use by another process; "
-                "try again when it finishes"
-            ) from e
+    except OSError as e:
         raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
-    except (duckdb.Error, OSError) as e:
-        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
+    con = database.connect(path, shown=shown)
     try:
         with database.transaction(con):
             _create_tables(con)
