@@ -21,23 +21,23 @@ lock:
 # file, index it, compute the features, evaluate them (the paper's Table 1 and beyond, in
 # logs/default/report), train the TSC model and write a rerun review of one episode.
 demo:
-    {{py}} -m recorder.cli record --out logs/default --steps 300 --seed 0 --workers 2 --overwrite
-    {{py}} -m recorder.cli info logs/default/episode-0.mcap
-    {{py}} -m recorder.cli index logs/default
-    {{py}} -m recorder.cli query "FROM label_counts" --db logs/default/index.duckdb
-    {{py}} -m recorder.cli features --db logs/default/index.duckdb --workers 2
-    {{py}} -m recorder.cli evaluate --db logs/default/index.duckdb --out logs/default/report --workers 2
-    {{py}} -m recorder.cli train --db logs/default/index.duckdb --features tsc --out logs/default/model-tsc.knotlog-model
-    {{py}} -m recorder.cli review logs/default/episode-3.mcap --model logs/default/model-tsc.knotlog-model --save logs/default/review-episode-3.rrd
+    {{py}} -m knotlog record --out logs/default --steps 300 --seed 0 --workers 2 --overwrite
+    {{py}} -m knotlog info logs/default/episode-0.mcap
+    {{py}} -m knotlog index logs/default
+    {{py}} -m knotlog query "FROM label_counts" --db logs/default/index.duckdb
+    {{py}} -m knotlog features --db logs/default/index.duckdb --workers 2
+    {{py}} -m knotlog evaluate --db logs/default/index.duckdb --out logs/default/report --workers 2
+    {{py}} -m knotlog train --db logs/default/index.duckdb --features tsc --out logs/default/model-tsc.knotlog-model
+    {{py}} -m knotlog review logs/default/episode-3.mcap --model logs/default/model-tsc.knotlog-model --save logs/default/review-episode-3.rrd
     @echo "open the review with: .venv/bin/rerun logs/default/review-episode-3.rrd"
 
 # A larger study: ~3,000 steps into logs/study (about 80 minutes on 2 cores), indexed,
 # featurised and evaluated with nested cross-validation and the curves (logs/study/report).
 study steps="3000":
-    {{py}} -m recorder.cli record --out logs/study --steps {{steps}} --seed 1 --workers 2 --resume
-    {{py}} -m recorder.cli index logs/study
-    {{py}} -m recorder.cli features --db logs/study/index.duckdb --kind tsc,vfh,traj --workers 2
-    {{py}} -m recorder.cli evaluate --db logs/study/index.duckdb --features tsc,vfh,traj --protocol nested --out logs/study/report --workers 2
+    {{py}} -m knotlog record --out logs/study --steps {{steps}} --seed 1 --workers 2 --resume
+    {{py}} -m knotlog index logs/study
+    {{py}} -m knotlog features --db logs/study/index.duckdb --kind tsc,vfh,traj --workers 2
+    {{py}} -m knotlog evaluate --db logs/study/index.duckdb --features tsc,vfh,traj --protocol nested --out logs/study/report --workers 2
 
 # Fast test suite (< 15 minutes).
 test *ARGS:
@@ -58,11 +58,11 @@ test-both *ARGS:
 test-all *ARGS:
     {{py}} -m pytest -q -m "" {{ARGS}}
 
-# ruff and mypy --strict on the packages.
+# ruff, and mypy --strict on the one import package (`knotlog`, as pyproject.toml says).
 lint:
-    {{venv}}/bin/ruff check recorder analysis schemas tests bench
-    {{venv}}/bin/ruff format --check recorder analysis schemas tests bench
-    {{venv}}/bin/mypy recorder analysis schemas
+    {{venv}}/bin/ruff check knotlog core schemas recorder analysis tests bench
+    {{venv}}/bin/ruff format --check knotlog core schemas recorder analysis tests bench
+    {{venv}}/bin/mypy
 
 # Benchmarks: print side-by-side tables; those that write bench/results/ make docs/performance.md.
 # tests/test_bench_smoke.py runs each at a tiny size, so this recipe keeps working.
@@ -77,4 +77,4 @@ bench:
 
 # Regenerate schemas/generated/ from schemas/knotlog/*.proto (protoc from grpcio-tools).
 schemas:
-    {{py}} -m schemas.build
+    {{py}} -m knotlog.schemas.build

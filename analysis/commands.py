@@ -1,6 +1,6 @@
 """The analysis package's commands, `knotlog index`, `knotlog query`, `knotlog
 features` and `knotlog evaluate`, added to the `knotlog` program through
-`recorder.cli.COMMAND_MODULES`.
+`knotlog.cli.COMMAND_MODULES`.
 
 Top-level imports stay light: DuckDB, Arrow, the indexer and the feature code load when a
 command runs.
@@ -14,16 +14,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from analysis.evaluate.settings import (
+from knotlog.analysis.evaluate.settings import (
     MAX_PERMUTATIONS,
     MAX_REPEATS,
     MAX_SEED,
     MAX_WORKERS,
     PROTOCOLS,
 )
-from recorder.cli import PROG, Command, int_in, positive_int, warn
-from recorder.progress import add_progress_argument
-from recorder.terminal import one_line
+from knotlog.core.cli import PROG, Command, int_in, positive_int, warn
+from knotlog.core.progress import add_progress_argument
+from knotlog.core.terminal import one_line
 
 DEFAULT_LOGDIR = "logs/default"
 DB_NAME = "index.duckdb"
@@ -75,7 +75,7 @@ def add_index_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_index(args: argparse.Namespace) -> int:
-    from analysis.index import indexer
+    from knotlog.analysis.index import indexer
 
     roots = [Path(p) for p in args.logdirs] or [Path(DEFAULT_LOGDIR)]
     db_path: Path = args.db or (roots[0] if not roots[0].is_file() else roots[0].parent) / DB_NAME
@@ -107,7 +107,7 @@ def add_query_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_query(args: argparse.Namespace) -> int:
-    from analysis import query, readonly_sql
+    from knotlog.analysis import query, readonly_sql
 
     con = readonly_sql.connect(args.db, allow_files=args.allow_files)
     try:
@@ -178,7 +178,7 @@ def add_features_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_features(args: argparse.Namespace) -> int:
-    from analysis.features.command import run_features as run
+    from knotlog.analysis.features.command import run_features as run
 
     return run(args)
 
@@ -239,7 +239,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from analysis.evaluate.command import run_evaluate as run
+    from knotlog.analysis.evaluate.command import run_evaluate as run
 
     return run(args)
 

@@ -22,8 +22,8 @@ from typing import Any, TextIO
 
 import duckdb
 
-from analysis import readonly_sql
-from recorder.terminal import printable
+from knotlog.analysis import readonly_sql
+from knotlog.core.terminal import printable
 
 FORMATS = ("table", "csv", "json")
 FILES_HINT = "; `knotlog query --allow-files` reads files (and never writes them)"

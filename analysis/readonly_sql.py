@@ -24,9 +24,9 @@ from pathlib import Path
 
 import duckdb
 
-from analysis.index import database
-from recorder.exceptions import KnotlogError
-from recorder.terminal import one_line
+from knotlog.analysis.index import database
+from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import one_line
 
 # PRAGMAs that only read: the index's tables, their columns and storage, the database's size,
 # and facts about DuckDB itself. Any other PRAGMA (settings, profiling, checkpoints, ...) is

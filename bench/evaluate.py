@@ -24,15 +24,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.evaluate import paper
-from analysis.evaluate.fits import cross_folds
-from analysis.evaluate.prepared import Prepared, prepare
-from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
-from analysis.features.vfh import N_VFH
-from analysis.learn import dataset
-from analysis.learn.dataset import Block
-from analysis.learn.span import span_coordinates
-from analysis.learn.svm import make_gram_svm, make_svm
+from knotlog.analysis.evaluate import paper
+from knotlog.analysis.evaluate.fits import cross_folds
+from knotlog.analysis.evaluate.prepared import Prepared, prepare
+from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
+from knotlog.analysis.features.vfh import N_VFH
+from knotlog.analysis.learn import dataset
+from knotlog.analysis.learn.dataset import Block
+from knotlog.analysis.learn.span import span_coordinates
+from knotlog.analysis.learn.svm import make_gram_svm, make_svm
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DB = REPO / "logs" / "default" / "index.duckdb"

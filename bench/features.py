@@ -30,16 +30,16 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.features import (
+from knotlog.analysis.features import (
     TrajectoryOnly,
     TrajectoryShapeContext,
     VFHBaseline,
     estimate_normals,
     vfh,
 )
-from analysis.features.base import StepFeatures
-from analysis.features.pcl import pcl_vfh, vfh_tool
-from analysis.features.synthetic import rope_cloud, synthetic_step
+from knotlog.analysis.features.base import StepFeatures
+from knotlog.analysis.features.pcl import pcl_vfh, vfh_tool
+from knotlog.analysis.features.synthetic import rope_cloud, synthetic_step
 
 REPO = Path(__file__).resolve().parents[1]
 TSC_TARGET_MS = 10.0
@@ -99,13 +99,15 @@ def bench_vfh(n_points: int, repeats: int) -> None:
     print(_row(["implementation", "ms", "PCL process / this"]))
     print(_row(["---", "---:", "---:"]))
     if vfh_tool() is None:
-        print(_row(["analysis.features.vfh (numpy)", f"{1e3 * ours_s:.1f}", "-"]))
+        print(_row(["knotlog.analysis.features.vfh (numpy)", f"{1e3 * ours_s:.1f}", "-"]))
         print("\npcl_vfh_estimation is not installed (Debian pcl-tools): no comparison.")
         return
     runs = [pcl_vfh(cloud, normals) for _ in range(repeats)]
     pcl_s = statistics.median(run.wall_s for run in runs)
     equal = np.allclose(runs[0].values, vfh(cloud, normals, camera), rtol=0, atol=1e-3)
-    print(_row(["analysis.features.vfh (numpy, in process)", f"{1e3 * ours_s:.1f}", "1.00"]))
+    print(
+        _row(["knotlog.analysis.features.vfh (numpy, in process)", f"{1e3 * ours_s:.1f}", "1.00"])
+    )
     print(_row(["pcl_vfh_estimation, whole process", f"{1e3 * pcl_s:.1f}",
                 f"{pcl_s / ours_s:.2f}"]))  # fmt: skip
     computes = [run.compute_ms for run in runs if run.compute_ms is not None]
@@ -119,7 +121,7 @@ def bench_vfh(n_points: int, repeats: int) -> None:
 
 def _knotlog(*args: str) -> str:
     done = subprocess.run(
-        [sys.executable, "-m", "recorder.cli", *args, "--progress", "never"],
+        [sys.executable, "-m", "knotlog", *args, "--progress", "never"],
         cwd=REPO,
         check=True,
         capture_output=True,

@@ -51,7 +51,7 @@ def _since(start: tuple[float, float]) -> tuple[float, float]:
 
 def record_sources(out: Path) -> list[Path]:
     subprocess.run(
-        [sys.executable, "-m", "recorder.cli", "record", "--out", str(out), "--episodes", "3"]
+        [sys.executable, "-m", "knotlog", "record", "--out", str(out), "--episodes", "3"]
         + ["--max-steps", "3", "--progress", "never"],
         cwd=REPO,
         check=True,
@@ -86,7 +86,7 @@ def decode_everything(files: list[Path], *, file_order: bool = False) -> int:
 
 
 def run_index(folder: Path, db: Path, workers: int) -> int:
-    from analysis.index.indexer import index
+    from knotlog.analysis.index.indexer import index
 
     report = index([folder], db, workers=workers)
     assert not report.errors, report.errors
@@ -97,13 +97,13 @@ def _import_both() -> None:
     """Both sides' modules imported before anything is timed (importing the indexer's,
     duckdb and pyarrow among them, takes ~0.3 s, the mcap reader's ~0.05 s): the runs
     measure reading files, not starting up."""
-    for name in ("mcap.reader", "mcap_protobuf.decoder", "analysis.index.indexer"):
+    for name in ("mcap.reader", "mcap_protobuf.decoder", "knotlog.analysis.index.indexer"):
         importlib.import_module(name)
 
 
 def child_memory(folder: Path) -> None:
     """In a fresh process: index `folder`, print peak RSS and tracemalloc peak (MB)."""
-    from analysis.index.indexer import index
+    from knotlog.analysis.index.indexer import index
 
     tracemalloc.start()
     index([folder], folder / "memory.duckdb")

@@ -29,7 +29,7 @@ TARGET_RATIO = 1.10
 def _run(args: list[str]) -> float:
     start = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-m", "recorder.cli", *args],
+        [sys.executable, "-m", "knotlog", *args],
         cwd=REPO,
         check=True,
         stdout=subprocess.DEVNULL,
@@ -57,13 +57,13 @@ def writer_alone(
     seed: int, out: Path, *, max_steps: int | None
 ) -> list[tuple[str, int, float, int]]:
     """(variant, steps, seconds, bytes): one episode simulated, then written from memory."""
-    from recorder.cli import simulator_import
+    from knotlog.recorder.simulator_import import simulator_import
 
     with simulator_import():
-        from recorder.episode import episode_seed, run_episode
-        from recorder.log.recording import RecordConfig, episode_header
-        from recorder.log.writer import EpisodeWriter
-        from recorder.records import EpisodeSettings
+        from knotlog.recorder.episode import episode_seed, run_episode
+        from knotlog.recorder.log.recording import RecordConfig, episode_header
+        from knotlog.recorder.log.writer import EpisodeWriter
+        from knotlog.recorder.records import EpisodeSettings
 
     settings = EpisodeSettings() if max_steps is None else EpisodeSettings(max_steps=max_steps)
     start = time.perf_counter()

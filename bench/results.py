@@ -17,7 +17,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 def machine() -> dict[str, Any]:
     """CPU model, cores, load, and the numerical libraries (recorder's platform record)."""
-    from recorder.log.platform_info import platform_info
+    from knotlog.recorder.log.platform_info import platform_info
 
     model = ""
     try:

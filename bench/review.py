@@ -30,7 +30,7 @@ TARGET_S = 2.0
 
 def record_default_episode(out: Path) -> Path:
     subprocess.run(
-        [sys.executable, "-m", "recorder.cli", "record", "--out", str(out), "--episodes", "1"]
+        [sys.executable, "-m", "knotlog", "record", "--out", str(out), "--episodes", "1"]
         + ["--seed", "0", "--progress", "never"],
         cwd=REPO,
         check=True,
@@ -54,8 +54,8 @@ def decode_everything(path: Path) -> int:
 
 def write_review(path: Path, rrd: Path) -> int:
     """What `knotlog review FILE --save RRD` does once its modules are loaded."""
-    from analysis.review import episode, output, recording
-    from analysis.review.blueprint import default_blueprint
+    from knotlog.analysis.review import episode, output, recording
+    from knotlog.analysis.review.blueprint import default_blueprint
 
     ep = episode.load(path)
     with output.delivered(output.Sink("save", rrd)) as sink:
@@ -103,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
             decode.append(timed(decode_everything, source))
             review.append(timed(write_review, source, rrd))
         cli, decode_cli = [], []
-        review_command = [sys.executable, "-m", "recorder.cli", "review", str(source)]
+        review_command = [sys.executable, "-m", "knotlog", "review", str(source)]
         review_command += ["--save", str(work / "cli.rrd")]
         decode_command = [sys.executable, "-m", "bench.review", "--child-decode", str(source)]
         for _ in range(max(1, args.repeats // 2)):

@@ -2,7 +2,7 @@
 
 Runs the default episodes until they hold N steps, timing physics, rendering, point-cloud
 processing, perception (rope estimation) and the policy's own work (its memory, choosing
-the primitive, planning) by wrapping the functions `recorder.episode` calls; then times
+the primitive, planning) by wrapping the functions `knotlog.recorder.episode` calls; then times
 raw pybullet stepping of the same world, and prints both side by side. Times are
 exclusive: a timed call made inside another timed call counts only once. Writes
 bench/results/simulation.json (`bench.results`; `--results DIR` writes there instead).
@@ -32,12 +32,12 @@ PROJECTED_STEPS = 300
 ROPE_HALF_EXTENT_M = (0.45, 0.33)  # as recorder.episode draws its ropes
 # (bucket, defining module, function); World.step is timed as "physics" separately.
 TIMED_FUNCTIONS = (
-    ("rendering", "recorder.camera", "render"),
-    ("point cloud", "recorder.camera", "scene_cloud"),
-    ("perception", "recorder.perception", "estimate_rope"),
+    ("rendering", "knotlog.recorder.camera", "render"),
+    ("point cloud", "knotlog.recorder.camera", "scene_cloud"),
+    ("perception", "knotlog.recorder.perception", "estimate_rope"),
 )
 # (bucket, class path, methods): the policy's memory, choice and planning, less perception.
-TIMED_METHODS = (("policy", "recorder.policy", "ScriptedPolicy", ("act", "learn")),)
+TIMED_METHODS = (("policy", "knotlog.recorder.policy", "ScriptedPolicy", ("act", "learn")),)
 BUCKETS = (
     "physics",
     *(bucket for bucket, _, _ in TIMED_FUNCTIONS),
@@ -81,9 +81,9 @@ class Timers:
 @contextlib.contextmanager
 def instrumented(timers: Timers) -> Iterator[None]:
     """Patch the timed functions wherever a recorder module holds them; undo on exit."""
-    from recorder.world import World
+    from knotlog.recorder.world import World
 
-    importlib.import_module("recorder.episode")  # its namespace must exist before patching
+    importlib.import_module("knotlog.recorder.episode")  # its namespace must exist before patching
 
     undo: list[tuple[object, str, object]] = []
     original_step = World.step
@@ -128,8 +128,8 @@ def raw_physics(ticks: int = RAW_TICKS) -> tuple[float, float]:
     """(wall s, simulated s) of stepping a world holding one resting rope."""
     import numpy as np
 
-    from recorder.rope import random_centreline
-    from recorder.world import World
+    from knotlog.recorder.rope import random_centreline
+    from knotlog.recorder.world import World
 
     with World() as world:
         rng = np.random.default_rng(0)
@@ -145,8 +145,8 @@ def raw_physics(ticks: int = RAW_TICKS) -> tuple[float, float]:
 def run_episodes(n_steps: int, timers: Timers, *, max_steps: int | None) -> tuple[int, float]:
     """(steps, wall s) of the default episodes from seed 0 until they hold `n_steps`
     (each cut after `max_steps`, when given)."""
-    from recorder import episode
-    from recorder.records import EpisodeSettings
+    from knotlog.recorder import episode
+    from knotlog.recorder.records import EpisodeSettings
 
     settings = EpisodeSettings() if max_steps is None else EpisodeSettings(max_steps=max_steps)
     steps = 0
@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         if value is not None and value <= 0:
             parser.error(f"--{name.replace('_', '-')} must be positive, got {value}")
     try:
-        importlib.import_module("recorder.episode")
+        importlib.import_module("knotlog.recorder.episode")
     except ImportError as e:
         print(f"bench.simulation: recorder.episode is not importable ({e})", file=sys.stderr)
         return 1

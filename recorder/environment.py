@@ -12,14 +12,14 @@ from types import TracebackType
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder import camera as cam
-from recorder.executor import StepTrace, execute
-from recorder.primitives import RopeState
-from recorder.records import EpisodeSettings
-from recorder.rope import random_centreline
-from recorder.topology import analyse
-from recorder.trajectory import StepPlan
-from recorder.world import World
+from knotlog.recorder import camera as cam
+from knotlog.recorder.executor import StepTrace, execute
+from knotlog.recorder.primitives import RopeState
+from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.rope import random_centreline
+from knotlog.recorder.topology import analyse
+from knotlog.recorder.trajectory import StepPlan
+from knotlog.recorder.world import World
 
 ROPE_HALF_EXTENT_M = (0.45, 0.33)  # fresh ropes are drawn inside this part of the table
 
@@ -39,7 +39,7 @@ class Environment:
 
     def __init__(self, seed: int, settings: EpisodeSettings) -> None:
         self.seed, self.settings = seed, settings
-        # Three streams (scene, plan, camera), as `recorder.policy` derives its own plan
+        # Three streams (scene, plan, camera), as `knotlog.recorder.policy` derives its own plan
         # stream: stream 1 is the policy's, which the environment never draws from.
         scene_seed, _, camera_seed = np.random.SeedSequence(seed).spawn(3)
         self._scene_rng = np.random.default_rng(scene_seed)

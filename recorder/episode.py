@@ -10,9 +10,9 @@ from collections.abc import Generator, Iterator
 
 import numpy as np
 
-from recorder.environment import Environment
-from recorder.policy import Policy, ScriptedPolicy, Stop
-from recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
+from knotlog.recorder.environment import Environment
+from knotlog.recorder.policy import Policy, ScriptedPolicy, Stop
+from knotlog.recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
 
 EPISODES_PER_BASE_SEED = 100_000
 

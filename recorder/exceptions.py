@@ -1,10 +1,8 @@
-"""Errors a user can cause or meet; each builds its one-line message from its fields."""
+"""The recorder's errors; each builds its one-line message from its fields."""
 
 from __future__ import annotations
 
-
-class KnotlogError(Exception):
-    """Base of every error knotlog reports to a user as one line."""
+from knotlog.core.errors import KnotlogError
 
 
 class InvalidSettingError(KnotlogError):

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.geometry import Pose
-from recorder.trajectory import StepPlan
-from recorder.world import SETTLE_SPEED_M_S, World
+from knotlog.recorder.geometry import Pose
+from knotlog.recorder.trajectory import StepPlan
+from knotlog.recorder.world import SETTLE_SPEED_M_S, World
 
 GRIPPER_SAMPLE_TICKS = 4  # 60 Hz at 240 Hz physics
 ROPE_SAMPLE_TICKS = 12  # 20 Hz

@@ -14,7 +14,7 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
-from recorder.geometry import Pose
+from knotlog.recorder.geometry import Pose
 
 FINGER_HALF = (0.008, 0.004, 0.02)  # x (width), y (thickness), z (length)
 FINGER_CENTRE_Z = -0.016  # fingertips end 4 mm past the tool centre point

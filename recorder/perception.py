@@ -21,7 +21,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from recorder.exceptions import KnotlogError
+from knotlog.core.errors import KnotlogError
 
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]

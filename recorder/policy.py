@@ -1,10 +1,11 @@
 """The robot's knot-tying policy: what it sees, what it tries next, with what variation,
 and when it gives up. It reads the camera's cloud and its own `Memory`, never the
-simulator (see `recorder.memory` for the rule), and is told each step's judged label.
+simulator (see `knotlog.recorder.memory` for the rule), and is told each step's judged label.
 
-The environment (`recorder.environment`) and the episode loop (`recorder.episode`) know
-nothing of this state machine, so another policy (for example one that asks a classifier
-before it moves) can take its place: anything with `finished`, `act` and `learn`.
+The environment (`knotlog.recorder.environment`) and the episode loop
+(`knotlog.recorder.episode`) know nothing of this state machine, so another policy (for
+example one that asks a classifier before it moves) can take its place: anything with
+`finished`, `act` and `learn`.
 """
 
 from __future__ import annotations
@@ -15,13 +16,13 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder import perception
-from recorder.exceptions import PlanningError
-from recorder.memory import Memory
-from recorder.primitives import SEQUENCE, Plan, Primitive, Scene, Variation
-from recorder.records import EpisodeSettings
-from recorder.topology import Topology, analyse
-from recorder.trajectory import StepPlan
+from knotlog.recorder import perception
+from knotlog.recorder.exceptions import PlanningError
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.primitives import SEQUENCE, Plan, Primitive, Scene, Variation
+from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.topology import Topology, analyse
+from knotlog.recorder.trajectory import StepPlan
 
 MAX_BLIND_RETRIES = 2  # actions on a rope the camera cannot read (see choose_primitive)
 # Until pass_through has succeeded no knot is tied: a failure that leaves crossings no

@@ -1,30 +1,23 @@
 """Bookkeeping for loops over episode steps (`simulate`, `record`): a running tally, the
-closing summary, and a transient progress bar on stderr.
-
-The bar is drawn only when stderr is a terminal, or when forced. It never writes to
-stdout: when stdout shares stderr's terminal, lines printed to `sys.stdout` while the bar
-is up are routed above the bar; when stdout is a pipe or a file it is left untouched.
+closing summary, and a transient progress bar on stderr (see `knotlog.core.progress`).
 """
 
 from __future__ import annotations
 
-import argparse
-import os
 import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import TYPE_CHECKING, Literal, TextIO
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn
 
-if TYPE_CHECKING:
-    from recorder.records import StepResult
+from knotlog.core.progress import ProgressMode, is_terminal, same_terminal
 
-ProgressMode = Literal["auto", "always", "never"]
-PROGRESS_MODES: tuple[ProgressMode, ...] = ("auto", "always", "never")
+if TYPE_CHECKING:
+    from knotlog.recorder.records import StepResult
 
 
 @dataclass
@@ -42,7 +35,7 @@ class StepTally:
     resumed_steps: int = 0  # of `steps`, those found on disk (`--resume`): not in the rate
 
     def add(self, result: StepResult) -> None:
-        from recorder.records import LABEL_FAILURE
+        from knotlog.recorder.records import LABEL_FAILURE
 
         self.steps += 1
         self.failures += result.label == LABEL_FAILURE
@@ -64,7 +57,7 @@ class StepTally:
         return _percent(self.failures, self.steps)
 
     def summary_lines(self) -> list[str]:
-        from recorder.records import LABEL_FAILURE
+        from knotlog.recorder.records import LABEL_FAILURE
 
         lines = [
             f"steps         {self.steps}",
@@ -91,34 +84,6 @@ def _percent(part: int, whole: int) -> str:
     return f"{part / whole:.1%}" if whole else "-"
 
 
-def add_progress_argument(parser: argparse.ArgumentParser) -> None:
-    """The `--progress auto|always|never` option shared by the recording commands."""
-    parser.add_argument(
-        "--progress",
-        choices=PROGRESS_MODES,
-        default="auto",
-        help="progress bar on stderr; auto: only when stderr is a terminal (default: auto)",
-    )
-
-
-def _is_tty(stream: TextIO) -> bool:
-    try:
-        return stream.isatty()
-    except (AttributeError, ValueError):
-        return False
-
-
-def _same_terminal(a: TextIO, b: TextIO) -> bool:
-    try:
-        return (
-            _is_tty(a)
-            and _is_tty(b)
-            and os.path.samestat(os.fstat(a.fileno()), os.fstat(b.fileno()))
-        )
-    except (AttributeError, OSError, ValueError):
-        return False
-
-
 class StepProgress:
     """Shows a tally: steps done, steps/s, episodes done, failure rate so far. The bar
     counts towards `total_steps`, or `total_episodes` when only that is given.
@@ -137,7 +102,7 @@ class StepProgress:
     ) -> None:
         self.tally, self.total_episodes = tally, total_episodes
         self._total_steps, self._description = total_steps, description
-        self._enabled = mode == "always" or (mode == "auto" and _is_tty(sys.stderr))
+        self._enabled = mode == "always" or (mode == "auto" and is_terminal(sys.stderr))
         self._forced = mode == "always"
         self._by_episodes = total_steps is None and total_episodes is not None
         self._progress: Progress | None = None
@@ -153,7 +118,7 @@ class StepProgress:
             TextColumn("{task.fields[detail]}"),
             console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
             transient=True,
-            redirect_stdout=_same_terminal(sys.stdout, sys.stderr),
+            redirect_stdout=same_terminal(sys.stdout, sys.stderr),
             redirect_stderr=True,
         )
         self._progress.start()
@@ -185,54 +150,3 @@ class StepProgress:
         if self._progress is not None and self._task is not None:
             done = self.tally.episodes if self._by_episodes else self.tally.steps
             self._progress.update(self._task, completed=done, detail=self._detail())
-
-
-class CountProgress:
-    """A bar of items done and items/s on stderr, for `index` (files) and `features`
-    (steps); lines written to stderr while it shows are printed above it."""
-
-    def __init__(self, total: int, *, label: str, unit: str, mode: ProgressMode = "auto") -> None:
-        self.total, self.done, self.label, self.unit = total, 0, label, unit
-        self._started = time.perf_counter()
-        self._forced = mode == "always"
-        self._enabled = self._forced or (mode == "auto" and sys.stderr.isatty())
-        self._progress: Progress | None = None
-        self._task: TaskID | None = None
-
-    def __enter__(self) -> CountProgress:
-        if self._enabled:
-            self._progress = Progress(
-                TextColumn(self.label),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn(self.unit + " · {task.fields[rate]}"),
-                console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
-                transient=True,
-                redirect_stderr=True,
-                redirect_stdout=False,
-            )
-            self._progress.start()
-            self._task = self._progress.add_task("", total=self.total, rate=self.rate())
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if self._progress is not None:
-            self._progress.stop()
-            self._progress = None
-
-    @property
-    def elapsed_s(self) -> float:
-        return max(time.perf_counter() - self._started, 1e-9)
-
-    def rate(self) -> str:
-        return f"{self.done / self.elapsed_s:.1f} {self.unit}/s"
-
-    def advance(self, n: int = 1) -> None:
-        self.done += n
-        if self._progress is not None and self._task is not None:
-            self._progress.update(self._task, completed=self.done, rate=self.rate())

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.executor import GripperSample, RopeSample
-from recorder.primitives.base import Plan, Variation
+from knotlog.recorder.executor import GripperSample, RopeSample
+from knotlog.recorder.primitives.base import Plan, Variation
 
 LABEL_FAILURE = "failure"
 

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from recorder.geometry import Pose
+from knotlog.recorder.geometry import Pose
 
 
 @dataclass(frozen=True)

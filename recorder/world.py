@@ -10,9 +10,9 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
-from recorder.geometry import Pose
-from recorder.gripper import Gripper, GripperParams
-from recorder.rope import Rope, RopeParams
+from knotlog.recorder.geometry import Pose
+from knotlog.recorder.gripper import Gripper, GripperParams
+from knotlog.recorder.rope import Rope, RopeParams
 
 TIME_STEP_NS = 4_166_667  # ~240 Hz, an integer so that log times are exact
 SETTLE_SPEED_M_S = 0.005

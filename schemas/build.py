@@ -30,7 +30,9 @@ def generate(out: Path) -> None:
     try:
         import grpc_tools
     except ImportError as e:
-        raise SystemExit(f"schemas.build: needs grpcio-tools (pip install -e '.[dev]'): {e}") from e
+        raise SystemExit(
+            f"knotlog.schemas.build: needs grpcio-tools (pip install -e '.[dev]'): {e}"
+        ) from e
     include = Path(grpc_tools.__file__).parent / "_proto"
     plugin = Path(sys.executable).parent / "protoc-gen-mypy"  # the venv's pinned one first
     if not plugin.exists():

@@ -31,7 +31,7 @@ def run_knotlog(
         resource.setrlimit(resource.RLIMIT_AS, (memory_cap, memory_cap))
 
     return subprocess.run(
-        [sys.executable, "-m", "recorder.cli", *args],
+        [sys.executable, "-m", "knotlog", *args],
         capture_output=True,
         text=True,
         cwd=REPO,

@@ -15,10 +15,10 @@ from mcap_builder import Lie, Message, episode_file
 from mcap_builder import fields as builder_fields
 from mcap_layout import Layout
 
-from recorder.log import topics
-from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
-from schemas.generated.knotlog.gripper_state_pb2 import GripperState
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
+from knotlog.schemas.generated.knotlog.gripper_state_pb2 import GripperState
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 _HOSTILE = (0, 1, 2**15, 2**16 - 1, 2**31 - 1, 2**31, 2**32 - 1, 2**32, 2**63 - 1, 2**63)
 

@@ -18,8 +18,8 @@ from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from recorder.cli import main
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.cli import main
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 
 @dataclass

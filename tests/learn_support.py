@@ -9,9 +9,9 @@ from typing import Any
 import duckdb
 import numpy as np
 
-from analysis.features import store
-from analysis.model import modelfile
-from analysis.model.train import Trained, train
+from knotlog.analysis.features import store
+from knotlog.analysis.model import modelfile
+from knotlog.analysis.model.train import Trained, train
 
 CLASSES = ("failure", "make_loop", "open_loop", "straighten")
 

@@ -15,8 +15,7 @@ from typing import Any
 
 import lz4.frame  # type: ignore[import-untyped]
 
-from recorder.log import topics
-from schemas import SCHEMA_VERSION
+from knotlog.schemas import SCHEMA_VERSION, topics
 
 MAGIC = b"\x89MCAP0\r\n"
 # The topics the indexer reads, as channels 1, 2, ... (schema i: channel i's).

@@ -11,7 +11,7 @@ import pybullet
 import pytest
 from scipy.spatial import cKDTree
 
-from recorder.camera import (
+from knotlog.recorder.camera import (
     Camera,
     CameraIntrinsics,
     RGBDFrame,
@@ -259,7 +259,7 @@ def capsule_rope(cid: int, centre: np.ndarray, radius: float) -> None:
 def test_camera_to_rope_end_to_end(client: int) -> None:
     """A looped capsule rope, its over strand lifted one diameter at the crossing, is
     recovered from the rendered cloud alone, crossing heights included."""
-    from recorder.perception import estimate_rope
+    from knotlog.recorder.perception import estimate_rope
 
     r = 0.005
     t = np.linspace(-0.75 * np.pi, 0.75 * np.pi, 3000)

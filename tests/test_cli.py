@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from recorder import cli
-from recorder.exceptions import InvalidSettingError
-from recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
+from knotlog import cli
+from knotlog.recorder import commands as recorder_commands
+from knotlog.recorder.exceptions import InvalidSettingError
+from knotlog.recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
 
 REPO = Path(__file__).resolve().parents[1]
 FIELDS = [
@@ -32,7 +33,7 @@ FIELDS = [
 
 def knotlog(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "recorder.cli", *args],
+        [sys.executable, "-m", "knotlog", *args],
         capture_output=True,
         text=True,
         cwd=REPO,
@@ -59,7 +60,7 @@ def fake_record(seed: int, step: int) -> StepRecord:
 
 
 class FakeEpisodes:
-    """Stands in for `recorder.episode.iter_episodes`: two episodes of three steps."""
+    """Stands in for `knotlog.recorder.episode.iter_episodes`: two episodes of three steps."""
 
     def __init__(self) -> None:
         self.calls: list[tuple[int, EpisodeSettings, int | None, int | None]] = []
@@ -76,7 +77,7 @@ class FakeEpisodes:
 @pytest.fixture
 def fake_episodes(monkeypatch: pytest.MonkeyPatch) -> FakeEpisodes:
     fake = FakeEpisodes()
-    monkeypatch.setattr(cli, "iter_episodes", fake)
+    monkeypatch.setattr(recorder_commands, "iter_episodes", fake)
     return fake
 
 
@@ -164,7 +165,7 @@ def test_a_knotlog_error_while_running_is_one_line_and_exit_1(
     def failing(*_: object, **__: object) -> Iterator[tuple[int, Iterator[StepRecord]]]:
         raise InvalidSettingError("noise", 3.0, "a number in [0, 1]")
 
-    monkeypatch.setattr(cli, "iter_episodes", failing)
+    monkeypatch.setattr(recorder_commands, "iter_episodes", failing)
     assert cli.main(["simulate", "--format", "jsonl"]) == 1
     assert capsys.readouterr().err == "knotlog: invalid noise 3.0: expected a number in [0, 1]\n"
 
@@ -175,7 +176,7 @@ def test_an_interrupt_prints_interrupted_and_exits_130(
     def interrupted(*_: object, **__: object) -> Iterator[tuple[int, Iterator[StepRecord]]]:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "iter_episodes", interrupted)
+    monkeypatch.setattr(recorder_commands, "iter_episodes", interrupted)
     assert cli.main(["simulate", "--format", "jsonl"]) == 130
     assert capsys.readouterr().err == "knotlog: interrupted\n"
 
@@ -183,7 +184,7 @@ def test_an_interrupt_prints_interrupted_and_exits_130(
 def test_a_simulator_that_cannot_be_imported_is_reported_in_one_line(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setitem(sys.modules, "recorder.episode", None)
+    monkeypatch.setitem(sys.modules, "knotlog.recorder.episode", None)
     assert cli.main(["simulate", "--episodes", "1"]) == 1
     err = capsys.readouterr().err
     assert err.startswith("knotlog: cannot load the simulator: ") and err.count("\n") == 1

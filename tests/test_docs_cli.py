@@ -9,7 +9,7 @@ import re
 
 from conftest import REPO
 
-from recorder import cli
+from knotlog import cli
 
 
 def commands() -> dict[str, argparse.ArgumentParser]:

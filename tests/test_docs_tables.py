@@ -1,5 +1,5 @@
 """The tables the docs hold that the code defines: docs/log-format.md's topics, metadata
-keys and schema version against recorder.log.topics and schemas, docs/index.md's tables,
+keys and schema version against knotlog.schemas.topics, docs/index.md's tables,
 columns and views against the index's DDL, so that neither can drift from the other."""
 
 from __future__ import annotations
@@ -9,12 +9,11 @@ from pathlib import Path
 
 from conftest import REPO
 
-from analysis.evaluate.table import DDL as EVALUATIONS_DDL
-from analysis.features.store import FEATURES_DDL
-from analysis.index import store
-from analysis.model.prediction import PREDICTIONS_DDL
-from recorder.log import topics
-from schemas import SCHEMA_VERSION
+from knotlog.analysis.evaluate.table import DDL as EVALUATIONS_DDL
+from knotlog.analysis.features.store import FEATURES_DDL
+from knotlog.analysis.index import store
+from knotlog.analysis.model.prediction import PREDICTIONS_DDL
+from knotlog.schemas import SCHEMA_VERSION, topics
 
 DOCS = REPO / "docs"
 

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from sklearn.model_selection import GridSearchCV, StratifiedKFold
 
-from analysis.evaluate import controls, nested, paper
-from analysis.evaluate.prepared import Prepared, majority_error, strata
-from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
-from analysis.learn.dataset import Block
-from analysis.learn.scaling import BlockScaler
-from analysis.learn.search import GramGridSearch
-from analysis.learn.span import span_coordinates
-from analysis.learn.svm import make_gram_svm, make_svm
+from knotlog.analysis.evaluate import controls, nested, paper
+from knotlog.analysis.evaluate.prepared import Prepared, majority_error, strata
+from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
+from knotlog.analysis.learn.dataset import Block
+from knotlog.analysis.learn.scaling import BlockScaler
+from knotlog.analysis.learn.search import GramGridSearch
+from knotlog.analysis.learn.span import span_coordinates
+from knotlog.analysis.learn.svm import make_gram_svm, make_svm
 
 
 class Bar:

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 from conftest import MEMORY_CAP, run_knotlog
 
-from analysis.features import TrajectoryShapeContext, VFHBaseline, transformers
-from analysis.features.base import StepFeatures
-from analysis.features.constraints import MAX_STEP_BYTES
-from analysis.features.store import KINDS
-from analysis.features.synthetic import synthetic_step
+from knotlog.analysis.features import TrajectoryShapeContext, VFHBaseline, transformers
+from knotlog.analysis.features.base import StepFeatures
+from knotlog.analysis.features.constraints import MAX_STEP_BYTES
+from knotlog.analysis.features.store import KINDS
+from knotlog.analysis.features.synthetic import synthetic_step
 
 SAMPLE = synthetic_step(0, n_points=300)
 

@@ -15,7 +15,7 @@ import duckdb
 import pytest
 from index_support import copy_episodes, rows
 
-from analysis.features import TrajectoryOnly, TrajectoryShapeContext
+from knotlog.analysis.features import TrajectoryOnly, TrajectoryShapeContext
 
 REPO = Path(__file__).resolve().parents[1]
 TSC_DEFAULT = 2 * 10 * 15 * 11 * 12  # grippers x T x bins
@@ -24,7 +24,7 @@ TRAJ_DEFAULT = 2 * (3 * 10 + 1)
 
 def knotlog(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "recorder.cli", *args],
+        [sys.executable, "-m", "knotlog", *args],
         capture_output=True,
         text=True,
         cwd=REPO,

@@ -8,8 +8,13 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from analysis.features import StepSample, TrajectoryOnly, TrajectoryShapeContext, VFHBaseline
-from analysis.features.synthetic import synthetic_step
+from knotlog.analysis.features import (
+    StepSample,
+    TrajectoryOnly,
+    TrajectoryShapeContext,
+    VFHBaseline,
+)
+from knotlog.analysis.features.synthetic import synthetic_step
 
 SEEDS = st.integers(0, 2**31 - 1)
 rotations = st.builds(

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from analysis.features import ShapeContextBins, point_densities, shape_contexts
+from knotlog.analysis.features import ShapeContextBins, point_densities, shape_contexts
 
 IDENTITY = np.eye(3)[None]
 ORIGIN = np.zeros((1, 3))
@@ -108,8 +108,8 @@ def test_bad_bins_are_refused() -> None:
 def test_densities_are_computed_once_per_cloud(
     monkeypatch: pytest.MonkeyPatch, pooling: str | None
 ) -> None:
-    from analysis.features import TrajectoryShapeContext, transformers
-    from analysis.features.synthetic import synthetic_step
+    from knotlog.analysis.features import TrajectoryShapeContext, transformers
+    from knotlog.analysis.features.synthetic import synthetic_step
 
     calls: list[int] = []
     real = point_densities

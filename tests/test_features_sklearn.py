@@ -21,8 +21,13 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
 
-from analysis.features import StepSample, TrajectoryOnly, TrajectoryShapeContext, VFHBaseline
-from analysis.features.synthetic import synthetic_step
+from knotlog.analysis.features import (
+    StepSample,
+    TrajectoryOnly,
+    TrajectoryShapeContext,
+    VFHBaseline,
+)
+from knotlog.analysis.features.synthetic import synthetic_step
 
 ESTIMATORS: list[Callable[[], Any]] = [
     lambda: TrajectoryShapeContext(T=3),

@@ -1,4 +1,4 @@
-"""`analysis.features.vfh` against PCL 1.13's `pcl_vfh_estimation`, bin for bin."""
+"""`knotlog.analysis.features.vfh` against PCL 1.13's `pcl_vfh_estimation`, bin for bin."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from analysis.features import estimate_normals, vfh
-from analysis.features.pcl import pcl_vfh, vfh_tool
-from analysis.features.synthetic import rope_cloud
-from analysis.features.vfh import N_BINS_F, N_VFH
+from knotlog.analysis.features import estimate_normals, vfh
+from knotlog.analysis.features.pcl import pcl_vfh, vfh_tool
+from knotlog.analysis.features.synthetic import rope_cloud
+from knotlog.analysis.features.vfh import N_BINS_F, N_VFH
 
 needs_pcl = pytest.mark.skipif(
     vfh_tool() is None,

@@ -1,6 +1,6 @@
 """A full disk is one line and leaves no half-written file: `index` keeps the index as it
 was (or makes none), `review --save` leaves no truncated .rrd, and every output written
-through `recorder.output_files` is either complete under its final name or absent.
+through `knotlog.core.output_files` is either complete under its final name or absent.
 
 The disk is a small tmpfs mounted by the test, so these need root (they skip otherwise).
 """
@@ -17,8 +17,8 @@ from conftest import run_knotlog
 from disk_support import tmpfs
 from index_support import copy_episodes, knotlog, rows, snapshot
 
-from recorder import output_files
-from recorder.exceptions import KnotlogError
+from knotlog.core import output_files
+from knotlog.core.errors import KnotlogError
 
 DISK_SIZE = "8m"
 

@@ -7,8 +7,8 @@ import pytest
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
-from analysis.index import decode
-from schemas.generated.knotlog.gripper_state_pb2 import GripperState
+from knotlog.analysis.index import decode
+from knotlog.schemas.generated.knotlog.gripper_state_pb2 import GripperState
 
 
 def _joined(payloads: list[bytes]) -> tuple[bytes, np.ndarray]:

@@ -1,4 +1,4 @@
-"""Fuzzing the indexer's MCAP and protobuf parsers (`analysis.index.mcapfile`, `decode`):
+"""Fuzzing the indexer's MCAP and protobuf parsers (`knotlog.analysis.index.mcapfile`, `decode`):
 real episode files, mutated, are indexed without a crash, within a memory bound, and
 never as clean when the mcap library finds them damaged (`fuzz_support.check`)."""
 
@@ -19,8 +19,8 @@ from index_support import rewritten, rows
 from mcap.writer import CompressionType, IndexType
 from mcap_layout import Layout, layout, without_crcs
 
-from recorder.cli import main
-from recorder.log import topics
+from knotlog.cli import main
+from knotlog.schemas import topics
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from index_support import copy_episodes, knotlog, recorded, rows, snapshot
 
-from analysis.index import indexer
+from knotlog.analysis.index import indexer
 
 
 def test_second_run_skips_everything_and_changes_nothing(

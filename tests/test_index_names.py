@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from index_support import copy_episodes, knotlog, rows, snapshot
 
-from analysis.index import keys
-from analysis.review import selection
+from knotlog.analysis.index import keys
+from knotlog.analysis.review import selection
 
 ODD = os.fsdecode(b"episode-\xff.mcap")  # the byte 0xff is not UTF-8
 LITERAL = "episode-\\xff.mcap"  # a name that is really backslash, x, f, f

@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[1]
 def db(recorded_one_worker: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     logs = tmp_path_factory.mktemp("query") / "logs"
     copy_episodes(recorded_one_worker, logs)
-    from recorder.cli import main
+    from knotlog.cli import main
 
     assert main(["index", str(logs)]) == 0
     return logs / "index.duckdb"
@@ -112,7 +112,7 @@ def test_the_knotlog_program(db: Path) -> None:
         [
             sys.executable,
             "-m",
-            "recorder.cli",
+            "knotlog",
             "query",
             "SELECT count(*) AS n FROM episodes",
             "--db",
@@ -129,7 +129,7 @@ def test_the_knotlog_program(db: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines() == ["n", str(rows(db, "SELECT count(*) FROM episodes")[0][0])]
     listed = subprocess.run(
-        [sys.executable, "-m", "recorder.cli", "--help"],
+        [sys.executable, "-m", "knotlog", "--help"],
         capture_output=True,
         text=True,
         cwd=REPO,

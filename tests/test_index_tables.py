@@ -9,7 +9,7 @@ import pytest
 from index_support import copy_episodes, knotlog, recorded, rows
 from policy_support import record_misaimed_episode
 
-from analysis.index import decode
+from knotlog.analysis.index import decode
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from mcap.writer import Writer
 
-from recorder import cli
+from knotlog import cli
 
 
 def info(capsys: pytest.CaptureFixture[str], *files: Path) -> tuple[int, str, str]:

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-from recorder.log import messages, topics
-from schemas import SCHEMA_VERSION, build
-from schemas.descriptors import file_descriptor_set
+from knotlog.recorder.log import messages
+from knotlog.schemas import SCHEMA_VERSION, build, topics
+from knotlog.schemas.descriptors import file_descriptor_set
 
 REPO = Path(__file__).resolve().parents[1]
 

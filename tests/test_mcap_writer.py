@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, make_reader
 
-from recorder.camera import Camera
-from recorder.executor import GripperSample, RopeSample
-from recorder.geometry import Pose
-from recorder.log import topics
-from recorder.log.header import EpisodeHeader
-from recorder.log.writer import EpisodeWriter, partial_path
-from recorder.records import StepRecord, StepResult
+from knotlog.recorder.camera import Camera
+from knotlog.recorder.executor import GripperSample, RopeSample
+from knotlog.recorder.geometry import Pose
+from knotlog.recorder.log.header import EpisodeHeader
+from knotlog.recorder.log.writer import EpisodeWriter, partial_path
+from knotlog.recorder.records import StepRecord, StepResult
+from knotlog.schemas import topics
 
 TICK_NS = 4_166_667
 

@@ -18,10 +18,16 @@ import numpy as np
 import pytest
 from index_support import copy_episodes, knotlog
 
-from analysis.model import ModelFileError, Prediction, modelfile, predict, predict_episode_file
-from analysis.model.episode import episode_features, read_episode, transformer
-from analysis.model.modelfile import features_params_hash
-from recorder.cli import main
+from knotlog.analysis.model import (
+    ModelFileError,
+    Prediction,
+    modelfile,
+    predict,
+    predict_episode_file,
+)
+from knotlog.analysis.model.episode import episode_features, read_episode, transformer
+from knotlog.analysis.model.modelfile import features_params_hash
+from knotlog.cli import main
 
 TSC_T = 2  # a small shape context keeps the features fast
 

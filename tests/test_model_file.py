@@ -19,13 +19,13 @@ import pytest
 from index_support import knotlog
 from learn_support import CLASSES, synthetic_index, trained_model
 
-from analysis.features import store
-from analysis.learn.dataset import blocks_of
-from analysis.model import ModelFileError, modelfile, ovo
-from analysis.model.modelfile import Model
-from analysis.model.prediction import classify, predict_index
-from analysis.model.train import Trained, train
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.features import store
+from knotlog.analysis.learn.dataset import blocks_of
+from knotlog.analysis.model import ModelFileError, modelfile, ovo
+from knotlog.analysis.model.modelfile import Model
+from knotlog.analysis.model.prediction import classify, predict_index
+from knotlog.analysis.model.train import Trained, train
+from knotlog.core.errors import KnotlogError
 
 
 @pytest.fixture(scope="module")

@@ -26,12 +26,12 @@ from disk_support import tmpfs
 from index_support import knotlog
 from learn_support import trained_model
 
-from analysis.features import TrajectoryShapeContext
-from analysis.model import ModelFileError, modelfile
-from analysis.model.modelfile import features_params_hash
-from analysis.model.train import Trained
-from recorder.cli import build_parser
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.features import TrajectoryShapeContext
+from knotlog.analysis.model import ModelFileError, modelfile
+from knotlog.analysis.model.modelfile import features_params_hash
+from knotlog.analysis.model.train import Trained
+from knotlog.cli import build_parser
+from knotlog.core.errors import KnotlogError
 
 Tamper = Callable[[bytes], bytes]
 

@@ -14,8 +14,8 @@ import pytest
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from recorder.perception import RopeEstimate, RopeNotFound, estimate_rope
-from recorder.topology import analyse
+from knotlog.recorder.perception import RopeEstimate, RopeNotFound, estimate_rope
+from knotlog.recorder.topology import analyse
 
 Points = NDArray[np.float64]
 RADIUS = 0.005

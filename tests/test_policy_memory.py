@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from conftest import run_knotlog
 
-from recorder.log import messages, topics
-from recorder.log.reader import EpisodeReader
-from recorder.memory import EndPlacement, Memory
-from recorder.policy import draw_variation, perceive, step_rng
-from recorder.primitives import REGISTRY
-from recorder.records import EpisodeSettings
-from schemas.generated.knotlog.step_plan_pb2 import StepPlan
+from knotlog.recorder.log import messages
+from knotlog.recorder.memory import EndPlacement, Memory
+from knotlog.recorder.policy import draw_variation, perceive, step_rng
+from knotlog.recorder.primitives import REGISTRY
+from knotlog.recorder.records import EpisodeSettings
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.step_plan_pb2 import StepPlan
+from knotlog.schemas.reader import EpisodeReader
 
 
 @pytest.fixture(scope="module")
@@ -148,8 +149,8 @@ def test_the_far_side_is_forgotten_when_the_cloud_shows_no_rope_along_most_of_it
 
 
 def test_the_episode_info_says_why_the_episode_ended(nominal_episode: Path) -> None:
-    from recorder.episode import MAX_STEPS_REASON
-    from recorder.policy import STOP_REASONS
+    from knotlog.recorder.episode import MAX_STEPS_REASON
+    from knotlog.recorder.policy import STOP_REASONS
 
     with EpisodeReader(nominal_episode) as reader:
         info = reader.episode_info()

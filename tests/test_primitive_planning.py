@@ -8,12 +8,12 @@ import itertools
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.perception import RopeEstimate
-from recorder.primitives import Scene
-from recorder.primitives.footprint_loop import footprint_loop
-from recorder.primitives.tighten import footprint_tips
-from recorder.primitives.tucked_end import END_APERTURE_M, grasp_inside
-from recorder.topology import analyse
+from knotlog.recorder.perception import RopeEstimate
+from knotlog.recorder.primitives import Scene
+from knotlog.recorder.primitives.footprint_loop import footprint_loop
+from knotlog.recorder.primitives.tighten import footprint_tips
+from knotlog.recorder.primitives.tucked_end import END_APERTURE_M, grasp_inside
+from knotlog.recorder.topology import analyse
 
 Points = NDArray[np.float64]
 
@@ -96,8 +96,8 @@ def test_the_loop_is_read_off_the_footprint_where_the_skeleton_misses_it() -> No
 
 
 def test_straighten_takes_the_working_end_by_its_tip_when_the_skeleton_cannot_be_trusted() -> None:
-    from recorder.memory import Memory
-    from recorder.primitives import REGISTRY, Variation
+    from knotlog.recorder.memory import Memory
+    from knotlog.recorder.primitives import REGISTRY, Variation
 
     t = np.linspace(0.0, 1.0, 120)
     curve = np.column_stack([-0.3 + 0.5 * t, 0.05 * np.sin(4 * t)])  # standing end at x = -0.3

@@ -22,13 +22,13 @@ import pytest
 from conftest import REPO
 from scipy.stats import binom
 
-from recorder.environment import Environment
-from recorder.memory import Memory
-from recorder.policy import choose_primitive, perceive
-from recorder.primitives import NAMES, REGISTRY, Variation
-from recorder.records import LABEL_FAILURE, EpisodeSettings
-from recorder.topology import Topology, analyse
-from recorder.trajectory import StepPlan
+from knotlog.recorder.environment import Environment
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.policy import choose_primitive, perceive
+from knotlog.recorder.primitives import NAMES, REGISTRY, Variation
+from knotlog.recorder.records import LABEL_FAILURE, EpisodeSettings
+from knotlog.recorder.topology import Topology, analyse
+from knotlog.recorder.trajectory import StepPlan
 
 NOMINAL_EPISODES = 20  # the first episodes of base seed 0, at noise 0
 # Measured over 200 nominal episodes (base seeds 0 and 1, docs/simulator.md#measured): the
@@ -76,7 +76,7 @@ class Run:
 def nominal_runs() -> dict[str, Run]:
     """The first NOMINAL_EPISODES nominal episodes, run by `knotlog simulate` once with
     each of numpy's SIMD paths, in two processes at once."""
-    command = [sys.executable, "-m", "recorder.cli", "simulate", "--episodes"]
+    command = [sys.executable, "-m", "knotlog", "simulate", "--episodes"]
     command += [str(NOMINAL_EPISODES), "--noise", "0", "--format", "jsonl", "--progress", "never"]
     if "NPY_DISABLE_CPU_FEATURES" in os.environ:  # the suite itself runs on baseline paths
         return {"this run's": _finish(_start(command, {}))}
@@ -153,7 +153,7 @@ def test_a_grasp_aimed_five_centimetres_beside_the_rope_is_a_missed_grasp() -> N
 
 
 def test_the_same_seed_prints_identical_jsonl_twice() -> None:
-    command = [sys.executable, "-m", "recorder.cli", "simulate", "--episodes", "1"]
+    command = [sys.executable, "-m", "knotlog", "simulate", "--episodes", "1"]
     command += ["--seed", "7", "--format", "jsonl", "--progress", "never"]
     runs = [subprocess.run(command, capture_output=True, text=True, check=True) for _ in "ab"]
     assert runs[0].stdout == runs[1].stdout
@@ -193,7 +193,7 @@ def test_the_episode_policy_goes_on_retries_goes_back_or_gives_up_on_what_it_see
 @pytest.mark.slow
 @pytest.mark.xfail(reason="issue 15: pass_through and tighten are 3-6 % of default steps")
 def test_the_default_dataset_has_a_quarter_to_two_fifths_failures_and_every_primitive() -> None:
-    from recorder.episode import iter_episodes
+    from knotlog.recorder.episode import iter_episodes
 
     labels: collections.Counter[str] = collections.Counter()
     for _, steps in iter_episodes(0, EpisodeSettings(), steps=300, episodes=None):

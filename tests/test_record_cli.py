@@ -143,7 +143,7 @@ def test_resume_refuses_files_recorded_with_other_settings(
 def start_recording(out: Path, *args: str) -> subprocess.Popen[bytes]:
     """`knotlog record` in its own process group (as a shell job would be)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "recorder.cli", "record", "--out", str(out), *args],
+        [sys.executable, "-m", "knotlog", "record", "--out", str(out), *args],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

@@ -14,15 +14,15 @@ import pytest
 from conftest import REPO
 from mcap.reader import make_reader
 
-from recorder.log.dataset import difference
-from recorder.log.platform_info import describe, platform_info
+from knotlog.recorder.log.dataset import difference
+from knotlog.recorder.log.platform_info import describe, platform_info
 
 TINY = ("--episodes", "1", "--max-steps", "1", "--seed", "0")
 
 
 def record(out: Path, *args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "recorder.cli", "record", "--out", str(out), *args],
+        [sys.executable, "-m", "knotlog", "record", "--out", str(out), *args],
         capture_output=True,
         text=True,
         cwd=REPO,

@@ -10,9 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from recorder.exceptions import KnotlogError
-from recorder.log import dataset, topics
-from recorder.log.schedule import Schedule
+from knotlog.core.errors import KnotlogError
+from knotlog.recorder.log import dataset
+from knotlog.recorder.log.schedule import Schedule
+from knotlog.schemas import topics
 
 
 def prefix_rule(counts: list[int], steps: int) -> int:
@@ -80,7 +81,7 @@ def test_schedule_takes_exactly_one_target() -> None:
 
 
 def test_the_base_seed_constant_matches_the_simulator() -> None:
-    from recorder.episode import EPISODES_PER_BASE_SEED, episode_seed
+    from knotlog.recorder.episode import EPISODES_PER_BASE_SEED, episode_seed
 
     assert dataset.EPISODES_PER_BASE_SEED == EPISODES_PER_BASE_SEED
     assert dataset.base_and_index(episode_seed(7, 42)) == (7, 42)
@@ -119,8 +120,8 @@ def test_remove_beyond_deletes_only_this_base_seeds_later_episodes(tmp_path: Pat
 
 
 def test_a_knot_that_a_later_step_loses_is_not_counted_as_tied() -> None:
-    from recorder.progress import StepTally
-    from recorder.records import LABEL_FAILURE, StepResult
+    from knotlog.recorder.progress import StepTally
+    from knotlog.recorder.records import LABEL_FAILURE, StepResult
 
     def step(episode: int, n: int, label: str, overhand: bool) -> StepResult:
         return StepResult(episode, n, "tighten", label, "ok", "", "", overhand, 0, 1)

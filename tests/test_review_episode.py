@@ -20,10 +20,9 @@ from index_support import knotlog
 from mcap.reader import NonSeekingReader, make_reader
 from rerun.chunk import RrdReader
 
-from analysis.review import episode, grippers, recording
-from analysis.review.texts import Prediction
-from recorder import cli
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.review import episode, grippers, recording
+from knotlog.analysis.review.texts import Prediction
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 REPO = Path(__file__).resolve().parents[1]
 RERUN = Path(sys.executable).with_name("rerun")
@@ -111,7 +110,7 @@ def episode_file(recorded_one_worker: Path, tmp_path_factory: pytest.TempPathFac
 def saved(episode_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     rrd = tmp_path_factory.mktemp("saved") / "episode.rrd"
     done = subprocess.run(
-        [sys.executable, "-m", "recorder.cli", "review", str(episode_file), "--save", str(rrd)],
+        [sys.executable, "-m", "knotlog", "review", str(episode_file), "--save", str(rrd)],
         capture_output=True,
         text=True,
         cwd=REPO,
@@ -243,21 +242,6 @@ def test_a_missing_or_unreadable_file_is_one_line_and_exit_1(
     assert run.err.startswith(f"knotlog: {path}: ") and run.err.count("\n") == 1
 
 
-def test_model_without_analysis_model_is_a_one_line_error(
-    episode_file: Path,
-    tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    monkeypatch.setitem(sys.modules, "analysis.model", None)  # as if it were not built
-    others = tuple(m for m in cli.COMMAND_MODULES if not m.startswith("analysis.model"))
-    monkeypatch.setattr(cli, "COMMAND_MODULES", others)  # nor its commands
-    run = knotlog(capsys, "review", str(episode_file), "--model", str(tmp_path / "m.model"))
-    assert run.code == 1
-    assert run.err == "knotlog: --model needs analysis.model (not built yet)\n"
-    assert not episode_file.with_suffix(".rrd").exists()
-
-
 def test_model_predictions_come_from_analysis_model_predict(
     episode_file: Path,
     tmp_path: Path,
@@ -276,7 +260,7 @@ def test_model_predictions_come_from_analysis_model_predict(
         out[-1] = (steps[-1].index, "no such label", 0.25)
         return out
 
-    monkeypatch.setattr(importlib.import_module("analysis.model"), "predict", predict)
+    monkeypatch.setattr(importlib.import_module("knotlog.analysis.model"), "predict", predict)
     model, rrd_path = tmp_path / "m.model", tmp_path / "m.rrd"
     run = knotlog(
         capsys, "review", str(episode_file), "--model", str(model), "--save", str(rrd_path)
@@ -313,7 +297,7 @@ def test_predictions_are_shown_and_marked_right_or_wrong(
 
 
 def test_the_gripper_sketch_matches_the_simulated_gripper() -> None:
-    from recorder import gripper
+    from knotlog.recorder import gripper
 
     assert grippers.FINGER_HALF == gripper.FINGER_HALF
     assert grippers.PALM_HALF == gripper.PALM_HALF

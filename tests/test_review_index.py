@@ -12,7 +12,7 @@ import pytest
 from index_support import copy_episodes, knotlog
 from test_review_episode import read_rrd, verify
 
-from recorder.cli import main
+from knotlog.cli import main
 
 
 @pytest.fixture(scope="module")

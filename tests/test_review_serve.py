@@ -67,7 +67,7 @@ def serve(episode_file: Path) -> Iterator[Callable[..., Serving]]:
     def start(*options: str) -> Serving:
         grpc_port, web_port = _free_port(), _free_port()
         ports = ("--grpc-port", str(grpc_port), "--web-port", str(web_port))
-        command = [sys.executable, "-m", "recorder.cli", "review", str(episode_file), "--serve"]
+        command = [sys.executable, "-m", "knotlog", "review", str(episode_file), "--serve"]
         process = subprocess.Popen(
             [*command, *ports, *options],
             cwd=REPO,

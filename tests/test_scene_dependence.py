@@ -11,10 +11,10 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from recorder.environment import Environment
-from recorder.policy import ScriptedPolicy, Stop
-from recorder.primitives import NAMES
-from recorder.records import EpisodeSettings
+from knotlog.recorder.environment import Environment
+from knotlog.recorder.policy import ScriptedPolicy, Stop
+from knotlog.recorder.primitives import NAMES
+from knotlog.recorder.records import EpisodeSettings
 
 # The rope is displaced by a smooth random field with this standard deviation (metres)
 # before the replay, then settled; larger displacements are tried until both labels show.

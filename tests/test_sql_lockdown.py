@@ -1,5 +1,5 @@
 """SQL a user wrote cannot change anything: `knotlog query` and `review --where` on the
-locked read-only connection of `analysis.readonly_sql`. Each refusal is one line, exit
+locked read-only connection of `knotlog.analysis.readonly_sql`. Each refusal is one line, exit
 status 2, with the index's bytes unchanged and no file written."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from index_support import copy_episodes, knotlog, rows, snapshot
 
-from recorder.cli import main
+from knotlog.cli import main
 
 
 @pytest.fixture(scope="module")

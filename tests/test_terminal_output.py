@@ -15,7 +15,7 @@ from conftest import REPO
 from index_support import copy_episodes, knotlog
 from mcap.writer import Writer
 
-from recorder.terminal import one_line, printable
+from knotlog.core.terminal import one_line, printable
 
 # An OSC title change, a colour, a carriage return and a right-to-left override: what a
 # hostile name would send to a terminal.
@@ -114,7 +114,7 @@ def test_a_failed_write_to_standard_output_is_one_line_and_exit_1(
     db = str(tmp_path / "logs" / "index.duckdb")
     with open("/dev/full", "w") as full:
         done = subprocess.run(
-            [sys.executable, "-m", "recorder.cli", "query", "FROM steps", "--db", db],
+            [sys.executable, "-m", "knotlog", "query", "FROM steps", "--db", db],
             stdout=full,
             stderr=subprocess.PIPE,
             text=True,

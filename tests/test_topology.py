@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from recorder.topology import (
+from knotlog.recorder.topology import (
     analyse,
     crossing_sequence,
     crossings,

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pybullet as pb
 
-from recorder.executor import execute
-from recorder.geometry import Pose
-from recorder.rope import random_centreline
-from recorder.trajectory import GripperTrajectory, StepPlan, Waypoint
-from recorder.world import HOMES, World
+from knotlog.recorder.executor import execute
+from knotlog.recorder.geometry import Pose
+from knotlog.recorder.rope import random_centreline
+from knotlog.recorder.trajectory import GripperTrajectory, StepPlan, Waypoint
+from knotlog.recorder.world import HOMES, World
 
 
 def _straight(world: World) -> None:

@@ -7,10 +7,10 @@ import argparse
 import time
 from pathlib import Path
 
-from analysis.evaluate import report, table
-from analysis.evaluate.evaluation import evaluate
-from analysis.evaluate.settings import FEATURE_TITLES, EvaluationSettings
-from analysis.learn import dataset
+from knotlog.analysis.evaluate import report, table
+from knotlog.analysis.evaluate.evaluation import evaluate
+from knotlog.analysis.evaluate.settings import FEATURE_TITLES, EvaluationSettings
+from knotlog.analysis.learn import dataset
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

@@ -17,10 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.model_selection import StratifiedShuffleSplit
 
-from analysis.evaluate.fits import Advance
-from analysis.evaluate.nested import outer_splits, run_one
-from analysis.evaluate.prepared import Prepared, strata
-from analysis.evaluate.settings import EvaluationSettings
+from knotlog.analysis.evaluate.fits import Advance
+from knotlog.analysis.evaluate.nested import outer_splits, run_one
+from knotlog.analysis.evaluate.prepared import Prepared, strata
+from knotlog.analysis.evaluate.settings import EvaluationSettings
 
 
 @dataclass(frozen=True)

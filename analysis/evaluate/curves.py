@@ -21,11 +21,11 @@ from sklearn.model_selection import StratifiedShuffleSplit
 from sklearn.preprocessing import LabelEncoder
 from sklearn.semi_supervised import LabelSpreading, SelfTrainingClassifier
 
-from analysis.evaluate.fits import Advance, Split
-from analysis.evaluate.nested import grid_search
-from analysis.evaluate.prepared import Prepared, strata
-from analysis.evaluate.settings import EvaluationSettings
-from analysis.learn.svm import VoteScoredSVM, block_scaler
+from knotlog.analysis.evaluate.fits import Advance, Split
+from knotlog.analysis.evaluate.nested import grid_search
+from knotlog.analysis.evaluate.prepared import Prepared, strata
+from knotlog.analysis.evaluate.settings import EvaluationSettings
+from knotlog.analysis.learn.svm import VoteScoredSVM, block_scaler
 
 TEST_SHARE = 0.2
 UNLABELLED = -1

@@ -7,18 +7,18 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from analysis.evaluate import controls, curves, nested, paper
-from analysis.evaluate.controls import PermutationResult
-from analysis.evaluate.curves import Curve
-from analysis.evaluate.fits import quiet
-from analysis.evaluate.nested import NestedResult, PairedTest
-from analysis.evaluate.paper import PaperRow
-from analysis.evaluate.prepared import prepare
-from analysis.evaluate.settings import EvaluationSettings
-from analysis.learn.dataset import Dataset
-from analysis.learn.errors import ClassesError
-from recorder.exceptions import KnotlogError
-from recorder.progress import CountProgress, ProgressMode
+from knotlog.analysis.evaluate import controls, curves, nested, paper
+from knotlog.analysis.evaluate.controls import PermutationResult
+from knotlog.analysis.evaluate.curves import Curve
+from knotlog.analysis.evaluate.fits import quiet
+from knotlog.analysis.evaluate.nested import NestedResult, PairedTest
+from knotlog.analysis.evaluate.paper import PaperRow
+from knotlog.analysis.evaluate.prepared import prepare
+from knotlog.analysis.evaluate.settings import EvaluationSettings
+from knotlog.analysis.learn.dataset import Dataset
+from knotlog.analysis.learn.errors import ClassesError
+from knotlog.core.errors import KnotlogError
+from knotlog.core.progress import CountProgress, ProgressMode
 
 
 @dataclass

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from analysis.evaluate.evaluation import Evaluation
-from analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, PAPER_RUNS
+from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, PAPER_RUNS
 
 
 def method_lines(result: Evaluation) -> list[str]:

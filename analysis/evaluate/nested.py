@@ -19,11 +19,11 @@ from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 from sklearn.model_selection import RepeatedStratifiedKFold, StratifiedKFold
 from sklearn.pipeline import Pipeline
 
-from analysis.evaluate.fits import Advance, Split, cross_folds
-from analysis.evaluate.prepared import Prepared, majority_error
-from analysis.evaluate.settings import EvaluationSettings
-from analysis.learn.search import GramGridSearch
-from analysis.learn.svm import make_gram_svm
+from knotlog.analysis.evaluate.fits import Advance, Split, cross_folds
+from knotlog.analysis.evaluate.prepared import Prepared, majority_error
+from knotlog.analysis.evaluate.settings import EvaluationSettings
+from knotlog.analysis.learn.search import GramGridSearch
+from knotlog.analysis.learn.svm import make_gram_svm
 
 CONFIDENCE = 0.95
 

@@ -11,16 +11,16 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.model_selection import LeaveOneOut, ShuffleSplit
 
-from analysis.evaluate.fits import Advance, Split, cross_folds
-from analysis.evaluate.prepared import Prepared, majority_error
-from analysis.evaluate.settings import (
+from knotlog.analysis.evaluate.fits import Advance, Split, cross_folds
+from knotlog.analysis.evaluate.prepared import Prepared, majority_error
+from knotlog.analysis.evaluate.settings import (
     PAPER_90_10_C,
     PAPER_LOOCV_C,
     PAPER_RUNS,
     PAPER_TEST_SHARE,
     EvaluationSettings,
 )
-from analysis.learn.svm import make_gram_svm
+from knotlog.analysis.learn.svm import make_gram_svm
 
 
 @dataclass(frozen=True)

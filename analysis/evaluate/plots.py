@@ -11,10 +11,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.evaluate.curves import Curve
-from analysis.evaluate.nested import NestedResult
-from analysis.evaluate.settings import FEATURE_TITLES
-from recorder import output_files
+from knotlog.analysis.evaluate.curves import Curve
+from knotlog.analysis.evaluate.nested import NestedResult
+from knotlog.analysis.evaluate.settings import FEATURE_TITLES
+from knotlog.core import output_files
 
 PNG_METADATA = {"Software": None}  # no version stamp: same numbers give the same bytes
 DPI = 110

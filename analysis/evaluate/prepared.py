@@ -1,5 +1,5 @@
 """A feature set ready for the SVM: its matrix in span coordinates (same kernel values,
-see `analysis.learn.span`) with its unit blocks, and the labels."""
+see `knotlog.analysis.learn.span`) with its unit blocks, and the labels."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.learn.dataset import Block, Dataset
-from analysis.learn.span import span_coordinates
+from knotlog.analysis.learn.dataset import Block, Dataset
+from knotlog.analysis.learn.span import span_coordinates
 
 
 @dataclass(frozen=True)

@@ -9,10 +9,10 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-from analysis.evaluate import plots
-from analysis.evaluate.evaluation import Evaluation
-from analysis.evaluate.settings import FEATURE_TITLES, PAPER_TABLE_1
-from recorder import output_files
+from knotlog.analysis.evaluate import plots
+from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.evaluate.settings import FEATURE_TITLES, PAPER_TABLE_1
+from knotlog.core import output_files
 
 PACKAGES = ("knotlog", "scikit-learn", "numpy", "scipy")
 
@@ -120,6 +120,6 @@ def _figures(result: Evaluation, out_dir: Path) -> dict[str, str]:
 
 
 def markdown(result: Evaluation, figures: dict[str, str]) -> list[str]:
-    from analysis.evaluate.sections import body
+    from knotlog.analysis.evaluate.sections import body
 
     return body(result, figures, table_1(result, with_paper=True))

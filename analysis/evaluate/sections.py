@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from analysis.evaluate.evaluation import Evaluation
-from analysis.evaluate.method import method_lines
-from analysis.evaluate.settings import FEATURE_TITLES
+from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.evaluate.method import method_lines
+from knotlog.analysis.evaluate.settings import FEATURE_TITLES
 
 
 def _pct(fraction: float) -> str:

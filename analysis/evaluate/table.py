@@ -11,9 +11,9 @@ from typing import Any
 
 import duckdb
 
-from analysis.evaluate.evaluation import Evaluation
-from analysis.index import database
-from analysis.learn.errors import DatasetError
+from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.index import database
+from knotlog.analysis.learn.errors import DatasetError
 
 DDL = (
     "CREATE TABLE IF NOT EXISTS evaluations (dataset_hash VARCHAR NOT NULL, "

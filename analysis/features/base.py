@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted
 
-from analysis.features.constraints import Range, check_memory, check_ranges
-from analysis.features.samples import StepSample
+from knotlog.analysis.features.constraints import Range, check_memory, check_ranges
+from knotlog.analysis.features.samples import StepSample
 
 
 def as_samples(X: Any) -> list[StepSample]:
@@ -35,7 +35,7 @@ class StepFeatures(TransformerMixin, BaseEstimator):  # type: ignore[misc]
 
     Each subclass declares its parameters' ranges in `_parameter_ranges` and the
     parameters its number of values depends on in `_sizing`; `fit` checks both (see
-    `analysis.features.constraints`) before it allocates anything. scikit-learn's
+    `knotlog.analysis.features.constraints`) before it allocates anything. scikit-learn's
     convention is to validate in `fit`, not in `__init__` or `set_params`."""
 
     _parameter_ranges: ClassVar[Mapping[str, Range]] = {}

@@ -1,6 +1,6 @@
 """`knotlog features`, run: compute every indexed step's features into the index's
 `features` table, skipping those already there with the same parameters and episode
-content. Its arguments and its `Command` are in `analysis.commands` (light imports)."""
+content. Its arguments and its `Command` are in `knotlog.analysis.commands` (light imports)."""
 
 from __future__ import annotations
 
@@ -8,15 +8,15 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from recorder.exceptions import KnotlogError
-from recorder.progress import CountProgress
+from knotlog.core.errors import KnotlogError
+from knotlog.core.progress import CountProgress
 
 
 def run_features(args: argparse.Namespace) -> int:
     import duckdb
 
-    from analysis.features import store
-    from analysis.index import database
+    from knotlog.analysis.features import store
+    from knotlog.analysis.index import database
 
     kinds: list[str] = args.kind
     overrides: dict[str, dict[str, Any]] = {}

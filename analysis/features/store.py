@@ -26,16 +26,16 @@ import numpy as np
 import pyarrow as pa
 from numpy.typing import NDArray
 
-from analysis.features.base import StepFeatures
-from analysis.features.samples import StepSample, Trajectory
-from analysis.features.transformers import (
+from knotlog.analysis.features.base import StepFeatures
+from knotlog.analysis.features.samples import StepSample, Trajectory
+from knotlog.analysis.features.transformers import (
     PooledTrajectoryShapeContext,
     TrajectoryOnly,
     TrajectoryShapeContext,
     VFHBaseline,
 )
-from analysis.index import database, keys
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.index import database, keys
+from knotlog.core.errors import KnotlogError
 
 KINDS: dict[str, type[StepFeatures]] = {
     "tsc": TrajectoryShapeContext,
@@ -278,8 +278,8 @@ def write(con: duckdb.DuckDBPyConnection, rows: pa.Table) -> None:
 
 def read_clouds(task: EpisodeTask) -> dict[int, NDArray[np.float32]]:
     """Each step's scene cloud from the episode's MCAP file (the first one logged in it)."""
-    from analysis.index.decode import cloud_points
-    from recorder.log.reader import EpisodeReader
+    from knotlog.analysis.index.decode import cloud_points
+    from knotlog.schemas.reader import EpisodeReader
 
     starts = np.array([s for _, s, _ in task.steps], np.int64)
     ends = np.array([e for _, _, e in task.steps], np.int64)
@@ -349,7 +349,7 @@ def compute_all(
         for task in tasks:
             yield compute(task, estimators)
         return
-    for module in ("analysis.index.decode", "recorder.log.reader"):
+    for module in ("knotlog.analysis.index.decode", "knotlog.schemas.reader"):
         importlib.import_module(module)  # once, before the workers fork
 
     count = min(workers, len(tasks), os.cpu_count() or 1)

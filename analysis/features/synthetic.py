@@ -7,7 +7,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from analysis.features.samples import StepSample, Trajectory
+from knotlog.analysis.features.samples import StepSample, Trajectory
 
 HOME = {"left": (-0.25, 0.55, 0.45), "right": (0.25, 0.55, 0.45)}
 TOP_DOWN = Rotation.from_euler("x", 180, degrees=True)  # tool z pointing down

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.features.samples import Trajectory
+from knotlog.analysis.features.samples import Trajectory
 
 FloatArray = NDArray[np.floating[Any]]
 

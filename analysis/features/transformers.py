@@ -10,7 +10,7 @@ gripper the step has no samples of contributes zeros.
 
 Each class's `_parameter_ranges` is the documented range of its parameters (lengths in
 metres); `fit` refuses a value outside it, and a parameter set whose step would take more
-than `constraints.MAX_STEP_BYTES`, in one line (`analysis.features.constraints`).
+than `constraints.MAX_STEP_BYTES`, in one line (`knotlog.analysis.features.constraints`).
 """
 
 from __future__ import annotations
@@ -20,13 +20,17 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.features.base import StepFeatures
-from analysis.features.constraints import Choices, Integers, Names, Range, Reals
-from analysis.features.normals import estimate_normals
-from analysis.features.samples import StepSample
-from analysis.features.shape_context import ShapeContextBins, point_densities, shape_contexts
-from analysis.features.trajectory import regular_indices, segment_members, trajectory_part
-from analysis.features.vfh import N_BINS_F, N_BINS_VP, N_VFH, vfh
+from knotlog.analysis.features.base import StepFeatures
+from knotlog.analysis.features.constraints import Choices, Integers, Names, Range, Reals
+from knotlog.analysis.features.normals import estimate_normals
+from knotlog.analysis.features.samples import StepSample
+from knotlog.analysis.features.shape_context import (
+    ShapeContextBins,
+    point_densities,
+    shape_contexts,
+)
+from knotlog.analysis.features.trajectory import regular_indices, segment_members, trajectory_part
+from knotlog.analysis.features.vfh import N_BINS_F, N_BINS_VP, N_VFH, vfh
 
 POOLINGS = (None, "max", "mean")
 COUNT = Integers(1, 1000)  # T, bins per axis, deltas: 1000 poses is 17 s at 60 Hz

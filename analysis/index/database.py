@@ -11,8 +11,8 @@ from pathlib import Path
 
 import duckdb
 
-from recorder.exceptions import KnotlogError
-from recorder.terminal import printable
+from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import printable
 
 
 def database_name(path: Path) -> str:

@@ -23,11 +23,11 @@ from pathlib import Path
 
 import duckdb
 
-from analysis.index import database, keys, store, tables
-from analysis.index.files import Found, Outcome, Task, episode_files, process, skipped_link
-from recorder import output_files
-from recorder.progress import CountProgress, ProgressMode
-from recorder.terminal import printable
+from knotlog.analysis.index import database, keys, store, tables
+from knotlog.analysis.index.files import Found, Outcome, Task, episode_files, process, skipped_link
+from knotlog.core import output_files
+from knotlog.core.progress import CountProgress, ProgressMode
+from knotlog.core.terminal import printable
 
 DB_NAME = "index.duckdb"
 BATCH_FILES, BATCH_ROWS = 256, 400_000  # a transaction's size, bounding memory

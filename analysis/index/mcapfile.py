@@ -25,10 +25,10 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Metadata, MetadataIndex, Statistics
 from numpy.typing import NDArray
 
-from analysis.index.decode import unaligned
-from analysis.index.errors import DamagedFileError
-from analysis.index.inflate import Budget, decompress
-from analysis.index.spans import (
+from knotlog.analysis.index.decode import unaligned
+from knotlog.analysis.index.errors import DamagedFileError
+from knotlog.analysis.index.inflate import Budget, decompress
+from knotlog.analysis.index.spans import (
     MESSAGE_HEADER,
     NO_SPANS,
     OP_CHANNEL,

@@ -14,10 +14,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from numpy.typing import NDArray
 
-from analysis.index import decode, tables
-from analysis.index.spans import Spans
-from recorder.log import topics
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.index import decode, tables
+from knotlog.analysis.index.spans import Spans
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 GRIPPERS = tuple(topics.GRIPPER_FRAMES)  # ("left", "right")
 _FRAMES = list(topics.GRIPPER_FRAMES.values())  # frame i: GRIPPERS[i]

@@ -16,14 +16,13 @@ from dataclasses import dataclass
 import pyarrow as pa
 from google.protobuf.message import DecodeError
 
-from analysis.index import decode, rows
-from analysis.index.errors import DamagedFileError
-from analysis.index.mcapfile import Data, McapFile
-from analysis.index.spans import NO_SPANS
-from recorder.log import topics
-from schemas import SCHEMA_VERSION
-from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.index import decode, rows
+from knotlog.analysis.index.errors import DamagedFileError
+from knotlog.analysis.index.mcapfile import Data, McapFile
+from knotlog.analysis.index.spans import NO_SPANS
+from knotlog.schemas import SCHEMA_VERSION, topics
+from knotlog.schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 _SMALL_TOPICS = (
     topics.STEP_RESULT,

@@ -15,9 +15,9 @@ from pathlib import Path
 import duckdb
 import pyarrow as pa
 
-from analysis.index import database, rows, tables, views
-from recorder.exceptions import KnotlogError
-from recorder.terminal import printable
+from knotlog.analysis.index import database, rows, tables, views
+from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import printable
 
 
 @dataclass(frozen=True)

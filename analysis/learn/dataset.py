@@ -20,8 +20,8 @@ import duckdb
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.index.database import database_name
-from analysis.learn.errors import DatasetError
+from knotlog.analysis.index.database import database_name
+from knotlog.analysis.learn.errors import DatasetError
 
 
 @dataclass(frozen=True)
@@ -70,14 +70,14 @@ class Dataset:
 
 def blocks_of(kind: str, n_features: int, params: dict[str, Any]) -> tuple[Block, ...]:
     """The unit blocks of a feature set, from its transformer's layout (see
-    `analysis.features.transformers`): TSC is one histogram block per gripper; the
+    `knotlog.analysis.features.transformers`): TSC is one histogram block per gripper; the
     trajectory part is one block (metres); the VFH baseline is the VFH then trajectory."""
     if kind.startswith("tsc"):
         grippers = params.get("grippers", ["left", "right"])
         size = n_features // max(len(grippers), 1)
         return tuple(Block(f"tsc_{g}", i * size, (i + 1) * size) for i, g in enumerate(grippers))
     if kind == "vfh":
-        from analysis.features.vfh import N_VFH
+        from knotlog.analysis.features.vfh import N_VFH
 
         return (Block("vfh", 0, N_VFH), Block("traj", N_VFH, n_features))
     return (Block(kind, 0, n_features),)

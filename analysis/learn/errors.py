@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from recorder.exceptions import KnotlogError
+from knotlog.core.errors import KnotlogError
 
 
 class DatasetError(KnotlogError):

@@ -23,7 +23,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 class BlockScaler(TransformerMixin, BaseEstimator):  # type: ignore[misc]
     """`blocks`: (start, stop) column ranges tiling the columns, None meaning one block;
     `widths`: each block's number of features as computed, when the columns are span
-    coordinates of a wider block (see `analysis.learn.span`); None: stop - start."""
+    coordinates of a wider block (see `knotlog.analysis.learn.span`); None: stop - start."""
 
     def __init__(
         self,

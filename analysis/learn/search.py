@@ -21,8 +21,8 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.metrics import accuracy_score
 from sklearn.pipeline import Pipeline
 
-from analysis.learn.dataset import Block
-from analysis.learn.svm import block_scaler, gram_svc, make_gram_svm
+from knotlog.analysis.learn.dataset import Block
+from knotlog.analysis.learn.svm import block_scaler, gram_svc, make_gram_svm
 
 
 class GramGridSearch(ClassifierMixin, BaseEstimator):  # type: ignore[misc]

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.learn.dataset import Block
+from knotlog.analysis.learn.dataset import Block
 
 RELATIVE_CUTOFF = 1e-12  # eigenvalues below this share of the largest are rounding noise
 

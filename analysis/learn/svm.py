@@ -14,8 +14,8 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.pipeline import Pipeline
 from sklearn.svm import SVC
 
-from analysis.learn.dataset import Block
-from analysis.learn.scaling import BlockScaler
+from knotlog.analysis.learn.dataset import Block
+from knotlog.analysis.learn.scaling import BlockScaler
 
 CACHE_SIZE_MB = 500
 

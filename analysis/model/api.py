@@ -1,4 +1,4 @@
-"""The stable API of `analysis.model` for other commands (e.g. `knotlog review`).
+"""The stable API of `knotlog.analysis.model` for other commands (e.g. `knotlog review`).
 
 `predict_episode_file(model_path, episode_path)` classifies every step of an episode
 file with a model file: {step number: Prediction(label, confidence)}. Errors (a damaged
@@ -20,8 +20,8 @@ class Prediction:
 
 def predict_episode_file(model_path: Path, episode_path: Path) -> dict[int, Prediction]:
     """Each step of the episode file, by step number, classified by the model file."""
-    from analysis.model.modelfile import load
-    from analysis.model.prediction import predict_file
+    from knotlog.analysis.model.modelfile import load
+    from knotlog.analysis.model.prediction import predict_file
 
     model = load(Path(model_path))
     return {
@@ -32,6 +32,6 @@ def predict_episode_file(model_path: Path, episode_path: Path) -> dict[int, Pred
 
 def predict(model_file: Path, episode_file: Path) -> list[tuple[int, str, float]]:
     """(step, label, confidence) triples in step order: `predict_episode_file` in the
-    shape `analysis.review.predictions.from_model` asks for."""
+    shape `knotlog.analysis.review.predictions.from_model` asks for."""
     found = predict_episode_file(model_file, episode_file)
     return [(step, p.label, p.confidence) for step, p in sorted(found.items())]

@@ -17,7 +17,7 @@ import struct
 import zipfile
 from pathlib import Path
 
-from analysis.model.errors import ModelFileError
+from knotlog.analysis.model.errors import ModelFileError
 
 # The most a model file may be on disk and may inflate to: a 7-class TSC model with the
 # default parameters inflates to about 7 MB (0.6 MB on disk).

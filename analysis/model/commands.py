@@ -1,5 +1,5 @@
 """`knotlog train` and `knotlog predict`, added to the `knotlog` program through
-`recorder.cli.COMMAND_MODULES`. Top-level imports stay light: scikit-learn, DuckDB and the
+`knotlog.cli.COMMAND_MODULES`. Top-level imports stay light: scikit-learn, DuckDB and the
 feature code load when a command runs."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import sys
 import time
 from pathlib import Path
 
-from analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
-from analysis.commands import add_db_argument
-from analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
-from recorder.cli import PROG, Command, float_in, int_in, warn
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
+from knotlog.analysis.commands import add_db_argument
+from knotlog.analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
+from knotlog.core.cli import PROG, Command, float_in, int_in, warn
+from knotlog.core.errors import KnotlogError
 
 KINDS = ("tsc", "vfh", "traj", "tsc_max")
 MODEL_SUFFIX = ".knotlog-model"
@@ -67,8 +67,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from analysis.model import modelfile
-    from analysis.model.train import train
+    from knotlog.analysis.model import modelfile
+    from knotlog.analysis.model.train import train
 
     started = time.perf_counter()
     db_path: Path = args.db
@@ -125,8 +125,8 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_predict(args: argparse.Namespace) -> int:
-    from analysis import query
-    from analysis.model import modelfile, prediction
+    from knotlog.analysis import query
+    from knotlog.analysis.model import modelfile, prediction
 
     if args.episodes and args.db is not None:
         print(f"{PROG}: error: give EPISODE files or --db, not both", file=sys.stderr)

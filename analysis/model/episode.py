@@ -1,8 +1,8 @@
 """One episode file that need not be indexed, read as the index reads it, and its steps'
 features computed as `knotlog features` computes them.
 
-The file is scanned by the indexer (`analysis.index.scan`, with its clouds), its rows put
-in an in-memory DuckDB, and `analysis.features.store.plan` turns them into the same
+The file is scanned by the indexer (`knotlog.analysis.index.scan`, with its clouds), its rows put
+in an in-memory DuckDB, and `knotlog.analysis.features.store.plan` turns them into the same
 `EpisodeTask` (steps, trajectories, clouds, camera position) a `knotlog features` run
 builds from an index with `--clouds`; `store.compute` computes the vectors. Nothing of
 the decoding or of the features is redone here.
@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.features.base import StepFeatures
-from analysis.features.samples import StepSample
-from analysis.features.store import EpisodeTask, step_sample
-from analysis.model.errors import ModelMismatchError
-from analysis.model.modelfile import Model, features_params_hash
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.features.base import StepFeatures
+from knotlog.analysis.features.samples import StepSample
+from knotlog.analysis.features.store import EpisodeTask, step_sample
+from knotlog.analysis.model.errors import ModelMismatchError
+from knotlog.analysis.model.modelfile import Model, features_params_hash
+from knotlog.core.errors import KnotlogError
 
 _ALL = "_all"  # the one "kind" the plan is asked for: every step
 
@@ -48,10 +48,10 @@ def read_episode(path: Path) -> EpisodeFile:
     be read as one."""
     import duckdb
 
-    from analysis.features import store
-    from analysis.index import keys, recovery
-    from analysis.index.errors import DamagedFileError
-    from analysis.index.scan import FileIdentity, scan
+    from knotlog.analysis.features import store
+    from knotlog.analysis.index import keys, recovery
+    from knotlog.analysis.index.errors import DamagedFileError
+    from knotlog.analysis.index.scan import FileIdentity, scan
 
     try:
         data = path.read_bytes()
@@ -109,7 +109,7 @@ def transformer(model: Model) -> StepFeatures:
     """The model's feature transformer, fitted, with the model's parameters; a
     `ModelMismatchError` when this knotlog's transformer does not give the model's
     parameter hash or vector length."""
-    from analysis.features import store
+    from knotlog.analysis.features import store
 
     try:
         estimator = store.make_estimators([model.kind], {model.kind: model.params})[model.kind]
@@ -137,7 +137,7 @@ def episode_features(
     episode: EpisodeFile, kind: str, estimator: StepFeatures
 ) -> NDArray[np.float64]:
     """(n_steps, n_features): each step's vector, by `store.compute`."""
-    from analysis.features import store
+    from knotlog.analysis.features import store
 
     task = replace(episode.task, kinds={s: [kind] for s in episode.steps})
     result = store.compute(task, {kind: estimator})

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from recorder.exceptions import KnotlogError
+from knotlog.core.errors import KnotlogError
 
 
 class ModelFileError(KnotlogError):

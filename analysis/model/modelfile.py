@@ -7,18 +7,18 @@ Members (all little-endian, C order):
   set, software versions;
 - `scale`, float64 (n_features,): `BlockScaler.scale_`, x is multiplied by it first;
 - `coef`, float64 (n_pairs, n_features): one-vs-one weights on scaled features, in
-  LIBSVM's orientation (see `analysis.model.ovo`);
+  LIBSVM's orientation (see `knotlog.analysis.model.ovo`);
 - `intercept`, float64 (n_pairs,): one-vs-one intercepts;
 - `platt`, float64 (n_pairs, 2): each pair's sigmoid (A, B) for the confidence.
 
 Loading reads the file once (refused unread above `archive.MAX_MODEL_BYTES`), checks the
 zip's directory and every member's flags, method and declared sizes against the file's
-size and the caps (`analysis.model.archive`) and that the zip holds exactly these members,
+size and the caps (`knotlog.analysis.model.archive`) and that the zip holds exactly these members,
 reads each member's `.npy` header (dtype and shape) before any data and refuses object
 dtypes and shapes the member cannot hold, checks the header JSON (its fields, and the
 sizes they imply against the same cap) before any array is inflated, then loads with
 `np.load(..., allow_pickle=False)` and validates every array's shape against the header
-and the transformer parameters against their ranges (`analysis.features.constraints`).
+and the transformer parameters against their ranges (`knotlog.analysis.features.constraints`).
 Anything wrong, including any zip, deflate or JSON failure, is one `ModelFileError` line
 naming the file. Writing is atomic (a temporary file in the same folder, fsync, rename)
 and deterministic (fixed zip timestamps), so the same model gives the same bytes and the
@@ -45,14 +45,14 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model.archive import (
+from knotlog.analysis.model.archive import (
     MAX_MODEL_BYTES,
     check_directory,
     check_members,
     read_model_bytes,
 )
-from analysis.model.errors import ModelFileError
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.model.errors import ModelFileError
+from knotlog.core.errors import KnotlogError
 
 FORMAT = "knotlog-model"
 FORMAT_VERSION = 1
@@ -117,7 +117,7 @@ class Model:
 
 
 def features_params_hash(kind: str, params: dict[str, Any]) -> str:
-    """The features table's parameter hash (`analysis.features.store.params_hash`) of a
+    """The features table's parameter hash (`knotlog.analysis.features.store.params_hash`) of a
     kind and its `get_params()` JSON."""
     text = json.dumps({"kind": kind, "params": params}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -373,8 +373,8 @@ def _model(header: dict[str, Any], arrays: dict[str, NDArray[Any]], path: Path |
 
 def _check_params(kind: str, params: dict[str, Any], path: Path | str) -> None:
     """The transformer parameters within their ranges and memory limit, before any
-    transformer is built from them (which `analysis.model.episode.transformer` does)."""
-    from analysis.features.store import make_estimator  # the feature code: heavy
+    transformer is built from them (which `knotlog.analysis.model.episode.transformer` does)."""
+    from knotlog.analysis.features.store import make_estimator  # the feature code: heavy
 
     try:
         make_estimator(kind, params)

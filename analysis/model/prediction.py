@@ -1,7 +1,7 @@
 """Classifying steps with a model file: from the index's features (`--db`) or from
 episode files, whose features are computed with the model's own transformer parameters.
 
-The label is LIBSVM's one-vs-one vote computed from the stored weights (`analysis.model
+The label is LIBSVM's one-vs-one vote computed from the stored weights (`knotlog.analysis.model
 .ovo`), the same as the fitted scikit-learn pipeline's `predict`. The confidence is the
 Platt-calibrated, pairwise-coupled probability of the predicted label.
 """
@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model import ovo
-from analysis.model.errors import ModelMismatchError
-from analysis.model.modelfile import Model
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.model import ovo
+from knotlog.analysis.model.errors import ModelMismatchError
+from knotlog.analysis.model.modelfile import Model
+from knotlog.core.errors import KnotlogError
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,7 @@ def _labels(model: Model, X: NDArray[np.float64]) -> tuple[list[str], list[float
 
 def param_flags(kind: str, params: dict[str, Any]) -> str:
     """The `knotlog features` options that give a transformer these parameters."""
-    from analysis.features import store
+    from knotlog.analysis.features import store
 
     defaults = json.loads(store.params_json(store.make_estimators([kind])[kind]))
     flags = [
@@ -76,8 +76,8 @@ def _features_hint(model: Model, db_path: Path) -> str:
 
 def predict_index(model: Model, db_path: Path) -> list[StepPrediction]:
     """Every indexed step, classified from the index's features of the model's kind."""
-    from analysis.learn import dataset
-    from analysis.learn.errors import DatasetError
+    from knotlog.analysis.learn import dataset
+    from knotlog.analysis.learn.errors import DatasetError
 
     try:
         data = dataset.load(db_path, [model.kind])
@@ -106,7 +106,7 @@ def predict_index(model: Model, db_path: Path) -> list[StepPrediction]:
 
 
 def _episode_paths(db_path: Path) -> dict[int, str]:
-    from analysis.learn.dataset import connect_read_only
+    from knotlog.analysis.learn.dataset import connect_read_only
 
     con = connect_read_only(db_path)
     try:
@@ -129,8 +129,8 @@ def write_predictions(db_path: Path, model_hash: str, rows: Sequence[StepPredict
     import duckdb
     import pyarrow as pa
 
-    from analysis.features.store import open_index
-    from analysis.index import database
+    from knotlog.analysis.features.store import open_index
+    from knotlog.analysis.index import database
 
     table = pa.table(
         {
@@ -170,7 +170,7 @@ def predict_file(
     """Every step of an episode file, its features computed from the file with the model's
     transformer parameters (the file need not be indexed); a file cut short is classified
     up to its last complete step, and `warn` told what was lost."""
-    from analysis.model.episode import episode_features, read_episode, transformer
+    from knotlog.analysis.model.episode import episode_features, read_episode, transformer
 
     estimator = transformer(model)
     episode = read_episode(path)

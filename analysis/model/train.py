@@ -1,9 +1,9 @@
-"""`knotlog train`: fit the paper's SVM (`analysis.learn.svm.make_svm`) on every indexed
+"""`knotlog train`: fit the paper's SVM (`knotlog.analysis.learn.svm.make_svm`) on every indexed
 step and describe it as a `Model`.
 
 C is given, or chosen by the evaluation's stratified k-fold grid search
-(`analysis.evaluate.nested.grid_search`, its C grid and seed) on span coordinates, which
-keep every dot product and so every fit (`analysis.learn.span`). The final model is then
+(`knotlog.analysis.evaluate.nested.grid_search`, its C grid and seed) on span coordinates, which
+keep every dot product and so every fit (`knotlog.analysis.learn.span`). The final model is then
 fitted on the raw features, so that its one-vs-one weights are in feature space and a
 model applies to any step's vector. The confidence's sigmoids are fitted on out-of-fold
 decision values of the chosen C (stratified k-fold again, on span coordinates).
@@ -24,16 +24,16 @@ from numpy.typing import NDArray
 from sklearn.model_selection import StratifiedKFold
 from sklearn.pipeline import Pipeline
 
-from analysis.evaluate.fits import quiet
-from analysis.evaluate.nested import grid_search, inner_folds
-from analysis.evaluate.prepared import Prepared, prepare
-from analysis.evaluate.settings import EvaluationSettings
-from analysis.learn import dataset
-from analysis.learn.errors import ClassesError
-from analysis.learn.svm import make_svm
-from analysis.model import ovo
-from analysis.model.modelfile import Model, ModelBlock
-from recorder.exceptions import KnotlogError
+from knotlog.analysis.evaluate.fits import quiet
+from knotlog.analysis.evaluate.nested import grid_search, inner_folds
+from knotlog.analysis.evaluate.prepared import Prepared, prepare
+from knotlog.analysis.evaluate.settings import EvaluationSettings
+from knotlog.analysis.learn import dataset
+from knotlog.analysis.learn.errors import ClassesError
+from knotlog.analysis.learn.svm import make_svm
+from knotlog.analysis.model import ovo
+from knotlog.analysis.model.modelfile import Model, ModelBlock
+from knotlog.core.errors import KnotlogError
 
 
 @dataclass(frozen=True)

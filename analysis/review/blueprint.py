@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from analysis.review.recording import CARD_PATH
+from knotlog.analysis.review.recording import CARD_PATH
 
 
 def default_blueprint(*, playlist: bool = False) -> rrb.Blueprint:

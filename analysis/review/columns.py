@@ -11,8 +11,8 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from analysis.review.episode import Episode
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.review.episode import Episode
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 
 class Sender:

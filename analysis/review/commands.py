@@ -1,4 +1,4 @@
-"""`knotlog review`, added to the `knotlog` program through `recorder.cli.COMMAND_MODULES`.
+"""`knotlog review`, added to the `knotlog` program through `knotlog.cli.COMMAND_MODULES`.
 
 Top-level imports stay light: rerun, DuckDB and the MCAP reading load when it runs.
 """
@@ -11,7 +11,7 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from recorder.cli import Command, ip_address, port_number
+from knotlog.core.cli import Command, ip_address, port_number
 
 DEFAULT_DB = "logs/default/index.duckdb"
 
@@ -74,7 +74,7 @@ def add_review_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_review(args: argparse.Namespace) -> int:
     with _rerun_logging_off():
-        from analysis.review.run import run
+        from knotlog.analysis.review.run import run
 
     return run(args)
 

@@ -1,7 +1,7 @@
 """One episode file read into columns for review: the rope's link centres over time, each
 gripper's pose and jaws over time, each step's scene cloud and result.
 
-Files are read with the index's own MCAP reader (`analysis.index.mcapfile`): a complete
+Files are read with the index's own MCAP reader (`knotlog.analysis.index.mcapfile`): a complete
 file through its summary, with every CRC checked; a file cut short record by record up to
 its last complete record, as `NonSeekingReader` does before it raises at the torn tail.
 Only steps whose `/step/result` was written count as complete; the samples of a step in
@@ -21,13 +21,13 @@ from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from numpy.typing import NDArray
 
-from analysis.index import decode, recovery
-from analysis.index.errors import DamagedFileError
-from analysis.index.mcapfile import McapFile
-from recorder.exceptions import KnotlogError
-from recorder.log import topics
-from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.index import decode, recovery
+from knotlog.analysis.index.errors import DamagedFileError
+from knotlog.analysis.index.mcapfile import McapFile
+from knotlog.core.errors import KnotlogError
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 GRIPPERS = tuple(topics.GRIPPER_FRAMES)  # ("left", "right")
 _WANTED = (

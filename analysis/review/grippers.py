@@ -11,9 +11,9 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from analysis.review.columns import Sender, within
-from analysis.review.episode import Episode
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.review.columns import Sender, within
+from knotlog.analysis.review.episode import Episode
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 OPEN_COLOUR, CLOSED_COLOUR = (60, 190, 90), (215, 50, 50)
 PATH_COLOURS = {"left": (70, 130, 230), "right": (240, 120, 40)}

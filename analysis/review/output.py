@@ -15,10 +15,10 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from analysis.review import serving
-from recorder import output_files
-from recorder.exceptions import KnotlogError
-from recorder.terminal import printable
+from knotlog.analysis.review import serving
+from knotlog.core import output_files
+from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import printable
 
 APPLICATION_ID = "knotlog_review"
 _NAMESPACE = uuid.UUID("6f1d7c52-2a55-4d55-9a3e-7b0c7f9e1a10")  # knotlog review recordings

@@ -1,51 +1,31 @@
 """Where predictions shown in review come from: a model file (`--model`, through
-`analysis.model`, imported only then) or the index's `predictions` table.
+`knotlog.analysis.model`, imported only then) or the index's `predictions` table.
 
-The contract with `analysis.model` (its `api.py` keeps it): `predict(model_file,
+The contract with `knotlog.analysis.model` (its `api.py` keeps it): `predict(model_file,
 episode_file)` returns the episode's predictions as `(step, label, confidence)` triples.
-Without that module, `--model` is one line, `--model needs analysis.model (not built yet)`.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
 
 import duckdb
 
-from analysis.review.texts import Prediction
-from recorder.exceptions import KnotlogError
-
-MISSING_MODEL = "--model needs analysis.model (not built yet)"
-
-
-def model_module() -> Any:
-    """`analysis.model`, or a one-line `KnotlogError` when it does not exist."""
-    try:
-        module = importlib.import_module("analysis.model")
-    except ModuleNotFoundError as e:
-        if e.name in ("analysis.model", "analysis"):
-            raise KnotlogError(MISSING_MODEL) from e
-        raise KnotlogError(f"--model: cannot load analysis.model: {e}") from e
-    if getattr(module, "__file__", None) is None:  # a folder without __init__.py yet
-        raise KnotlogError(MISSING_MODEL)
-    return module
+from knotlog.analysis.review.texts import Prediction
+from knotlog.core.errors import KnotlogError
 
 
 def from_model(
     model_file: Path, episodes: Iterable[tuple[int, Path]]
 ) -> dict[tuple[int, int], Prediction]:
     """Predictions of the model in `model_file` for each (key, episode file)."""
-    module = model_module()
-    predict = getattr(module, "predict", None)
-    if not callable(predict):
-        raise KnotlogError("--model: analysis.model has no predict(model_file, episode_file)")
+    from knotlog.analysis import model  # scikit-learn loads only when --model is given
+
     out: dict[tuple[int, int], Prediction] = {}
     for key, path in episodes:
         try:
-            triples = list(predict(model_file, path))
+            triples = list(model.predict(model_file, path))
         except KnotlogError:
             raise
         except Exception as e:

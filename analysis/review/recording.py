@@ -21,10 +21,10 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from analysis.review import grippers, texts
-from analysis.review.columns import Sender, within
-from analysis.review.episode import GRIPPERS, Episode
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.analysis.review import grippers, texts
+from knotlog.analysis.review.columns import Sender, within
+from knotlog.analysis.review.episode import GRIPPERS, Episode
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 CARD_PATH = "/step"
 ROPE_COLOUR, SCENE_COLOUR = (235, 170, 40), (140, 140, 150)

@@ -9,12 +9,20 @@ from pathlib import Path
 
 import rerun as rr
 
-from analysis import readonly_sql
-from analysis.review import episode, output, predictions, recording, selection, serving, texts
-from analysis.review.blueprint import default_blueprint
-from recorder.cli import PROG, warn
-from recorder.exceptions import KnotlogError
-from recorder.terminal import printable
+from knotlog.analysis import readonly_sql
+from knotlog.analysis.review import (
+    episode,
+    output,
+    predictions,
+    recording,
+    selection,
+    serving,
+    texts,
+)
+from knotlog.analysis.review.blueprint import default_blueprint
+from knotlog.core.cli import PROG, warn
+from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import printable
 
 DEFAULT_DB = "logs/default/index.duckdb"
 PLAYLIST_NAME = "review.rrd"  # the default --save of --where, next to the database
@@ -50,8 +58,6 @@ def _sink(args: argparse.Namespace, default_path: Path) -> output.Sink | str:
 def run(args: argparse.Namespace) -> int:
     if (args.episode is None) == (args.where is None):
         return _usage("give one EPISODE file, or --where COND to select steps from the index")
-    if args.model is not None:
-        predictions.model_module()  # fail fast when analysis.model is not there
     if args.where is not None:
         return _run_where(args)
     return _run_episode(args)

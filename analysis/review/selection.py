@@ -10,9 +10,9 @@ from pathlib import Path
 
 import duckdb
 
-from analysis import readonly_sql
-from analysis.index import keys
-from recorder.exceptions import KnotlogError
+from knotlog.analysis import readonly_sql
+from knotlog.analysis.index import keys
+from knotlog.core.errors import KnotlogError
 
 
 @dataclass(frozen=True)

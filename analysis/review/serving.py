@@ -30,7 +30,7 @@ from urllib.parse import quote
 import rerun as rr
 import rerun.blueprint as rrb
 
-from recorder.exceptions import KnotlogError
+from knotlog.core.errors import KnotlogError
 
 LOOPBACK = "127.0.0.1"
 SERVER_MEMORY_LIMIT = "1GiB"  # what rerun-sdk's serve_grpc buffers for late viewers

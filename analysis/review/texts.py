@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""What `knotlog record` and `knotlog info` do (their options are in `recorder.cli`)."""
+"""What `knotlog record` and `knotlog info` do (their options: `knotlog.recorder.commands`)."""
 
 from __future__ import annotations
 
@@ -9,21 +9,24 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recorder.cli import PROG, episode_settings, simulator_import, step_target
-from recorder.log import dataset, platform_info, topics
-from recorder.log.reader import EpisodeFileError, EpisodeReader, TopicSummary
-from recorder.log.recording import EpisodeDone, RecordConfig
-from recorder.log.schedule import Schedule
-from recorder.progress import StepProgress, StepTally
-from recorder.terminal import one_line, printable
-from schemas.generated.knotlog.step_result_pb2 import StepResult as StepResultMessage
+from knotlog.core.cli import PROG
+from knotlog.core.terminal import one_line, printable
+from knotlog.recorder.episode_options import episode_settings, step_target
+from knotlog.recorder.log import dataset, platform_info
+from knotlog.recorder.log.recording import EpisodeDone, RecordConfig
+from knotlog.recorder.log.schedule import Schedule
+from knotlog.recorder.progress import StepProgress, StepTally
+from knotlog.recorder.simulator_import import simulator_import
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult as StepResultMessage
+from knotlog.schemas.reader import EpisodeFileError, EpisodeReader, TopicSummary
 
 if TYPE_CHECKING:
-    from recorder.records import StepResult
+    from knotlog.recorder.records import StepResult
 
 
 def _outcome(message: StepResultMessage) -> StepResult:
-    from recorder.records import StepResult
+    from knotlog.recorder.records import StepResult
 
     return StepResult(
         episode=message.episode_seed,
@@ -43,7 +46,7 @@ def _outcome(message: StepResultMessage) -> StepResult:
 
 
 def record(args: argparse.Namespace) -> int:
-    from recorder.log import workers
+    from knotlog.recorder.log import workers
 
     out = Path(args.out)
     config = RecordConfig(out, args.seed, episode_settings(args), images=args.images)
@@ -51,7 +54,7 @@ def record(args: argparse.Namespace) -> int:
     dataset.prepare(out, resume=args.resume, overwrite=args.overwrite)
     results: dict[int, list[StepResult]] = {}
     if args.resume and dataset.episode_files(out):
-        from recorder.log.recording import episode_header
+        from knotlog.recorder.log.recording import episode_header
 
         with simulator_import():
             expected = episode_header(config, 0).metadata()

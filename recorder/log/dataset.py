@@ -11,10 +11,10 @@ import json
 from collections.abc import Mapping
 from pathlib import Path
 
-from recorder.exceptions import KnotlogError
-from recorder.log import topics
-from recorder.log.reader import EpisodeReader
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.core.errors import KnotlogError
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.reader import EpisodeReader
 
 # Same as recorder.episode.EPISODES_PER_BASE_SEED (a test checks), without importing the
 # simulator into the process that only schedules.

@@ -8,12 +8,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from recorder import __version__
-from recorder.log import topics
-from schemas import SCHEMA_VERSION
+from knotlog import __version__
+from knotlog.schemas import SCHEMA_VERSION, topics
 
 if TYPE_CHECKING:
-    from recorder.camera import Camera
+    from knotlog.recorder.camera import Camera
 
 
 def compact_json(value: object) -> str:

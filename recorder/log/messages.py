@@ -17,38 +17,20 @@ from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.descriptor import Descriptor
-from google.protobuf.message import Message
 from google.protobuf.timestamp_pb2 import Timestamp
 from numpy.typing import NDArray
 
-from recorder.log import topics
-from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
-from schemas.generated.knotlog.gripper_state_pb2 import GripperState
-from schemas.generated.knotlog.step_plan_pb2 import StepPlan
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas import topics
+from knotlog.schemas.generated.knotlog.gripper_state_pb2 import GripperState
+from knotlog.schemas.generated.knotlog.step_plan_pb2 import StepPlan
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.message_classes import MESSAGE_CLASSES
 
 if TYPE_CHECKING:
-    from recorder.camera import Camera
-    from recorder.executor import GripperSample
-    from recorder.primitives.base import Plan, Variation
-    from recorder.records import StepResult as StepOutcome
-
-# Every message class a log uses, by its full name (= the MCAP schema name).
-MESSAGE_CLASSES: dict[str, type[Message]] = {
-    cls.DESCRIPTOR.full_name: cls
-    for cls in (
-        EpisodeInfo,
-        StepResult,
-        StepPlan,
-        GripperState,
-        PointCloud,
-        CameraCalibration,
-        FrameTransform,
-        FrameTransforms,
-        RawImage,
-    )
-}
-assert {t.schema for t in topics.TOPICS} <= set(MESSAGE_CLASSES)
+    from knotlog.recorder.camera import Camera
+    from knotlog.recorder.executor import GripperSample
+    from knotlog.recorder.primitives.base import Plan, Variation
+    from knotlog.recorder.records import StepResult as StepOutcome
 
 
 def descriptor(topic: topics.Topic) -> Descriptor:
@@ -205,7 +187,8 @@ def step_plan(
     primitive: str,
     time_ns: int,
 ) -> StepPlan:
-    """The step's commanded plan (`recorder.primitives.Plan`) and the variation drawn for it."""
+    """The step's commanded plan (`knotlog.recorder.primitives.Plan`) and the variation drawn
+    for it."""
     message = StepPlan(
         timestamp=timestamp(time_ns), episode_seed=episode_seed, index=index, primitive=primitive
     )

@@ -1,7 +1,7 @@
 """Recording one episode to its file: the episode's header (what the `episode` metadata
 says) and the loop that writes each finished step as `run_episode` yields it.
 
-Runs in a worker process (`recorder.log.workers`) or in-process (benchmarks, tests).
+Runs in a worker process (`knotlog.recorder.log.workers`) or in-process (benchmarks, tests).
 The simulator is imported on first use, so the main process can hold a `RecordConfig`.
 """
 
@@ -13,13 +13,13 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from recorder.log import topics
-from recorder.log.header import EpisodeHeader
-from recorder.log.platform_info import platform_info
-from recorder.log.writer import EpisodeWriter
+from knotlog.recorder.log.header import EpisodeHeader
+from knotlog.recorder.log.platform_info import platform_info
+from knotlog.recorder.log.writer import EpisodeWriter
+from knotlog.schemas import topics
 
 if TYPE_CHECKING:
-    from recorder.records import EpisodeSettings, StepResult
+    from knotlog.recorder.records import EpisodeSettings, StepResult
 
 
 @dataclass(frozen=True)
@@ -45,11 +45,11 @@ def episode_header(config: RecordConfig, index: int) -> EpisodeHeader:
     """The header of episode `index`: the parameters `run_episode` runs it with.
 
     `run_episode` builds its world and camera from these classes' defaults."""
-    from recorder.camera import Camera
-    from recorder.episode import episode_seed
-    from recorder.gripper import GripperParams
-    from recorder.rope import RopeParams
-    from recorder.world import PhysicsParams
+    from knotlog.recorder.camera import Camera
+    from knotlog.recorder.episode import episode_seed
+    from knotlog.recorder.gripper import GripperParams
+    from knotlog.recorder.rope import RopeParams
+    from knotlog.recorder.world import PhysicsParams
 
     return EpisodeHeader(
         seed=episode_seed(config.base_seed, index),
@@ -77,7 +77,7 @@ def record_episode(
     on_step: Callable[[StepResult], None] | None = None,
 ) -> EpisodeDone:
     """Run episode `index` and write it to `<out>/episode-<seed>.mcap` (via `.partial`)."""
-    from recorder.episode import run_episode
+    from knotlog.recorder.episode import run_episode
 
     header = episode_header(config, index)
     writer = EpisodeWriter(episode_path(config, header.seed), header=header, fsync=config.fsync)

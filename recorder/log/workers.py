@@ -21,12 +21,12 @@ from multiprocessing.queues import Queue, SimpleQueue
 from types import FrameType
 from typing import TYPE_CHECKING, Any
 
-from recorder.exceptions import KnotlogError
-from recorder.log.schedule import Schedule
+from knotlog.core.errors import KnotlogError
+from knotlog.recorder.log.schedule import Schedule
 
 if TYPE_CHECKING:
-    from recorder.log.recording import EpisodeDone, RecordConfig
-    from recorder.records import StepResult
+    from knotlog.recorder.log.recording import EpisodeDone, RecordConfig
+    from knotlog.recorder.records import StepResult
 
 STEP, DONE, FAILED = "step", "done", "failed"
 POLL_S = 0.25
@@ -41,11 +41,11 @@ def _work(
     The config comes pickled so that unpickling it (which imports the simulator) happens
     inside `simulator_import`, which hides pybullet's banner."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from recorder.cli import simulator_import
+    from knotlog.recorder.simulator_import import simulator_import
 
     try:
         with simulator_import():
-            from recorder.log.recording import record_episode
+            from knotlog.recorder.log.recording import record_episode
 
             config: RecordConfig = pickle.loads(pickled_config)
     except KnotlogError as e:

@@ -19,15 +19,16 @@ from typing import IO, TYPE_CHECKING
 from google.protobuf.message import Message
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
-from recorder import __version__
-from recorder.log import messages, topics
-from recorder.log.header import EpisodeHeader, compact_json
-from recorder.output_files import publish
-from schemas.descriptors import file_descriptor_set
-from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
+from knotlog import __version__
+from knotlog.core.output_files import publish
+from knotlog.recorder.log import messages
+from knotlog.recorder.log.header import EpisodeHeader, compact_json
+from knotlog.schemas import topics
+from knotlog.schemas.descriptors import file_descriptor_set
+from knotlog.schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
 
 if TYPE_CHECKING:
-    from recorder.records import StepRecord
+    from knotlog.recorder.records import StepRecord
 
 DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024  # a step is usually one chunk; images split it
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from recorder.primitives.base import Outcome, Plan, Primitive, RopeState, Scene, Variation
-from recorder.primitives.make_loop import MakeLoop
-from recorder.primitives.open_loop import OpenLoop
-from recorder.primitives.pass_through import PassThrough
-from recorder.primitives.straighten import Straighten
-from recorder.primitives.tighten import Tighten
-from recorder.primitives.tuck_under import TuckUnder
+from knotlog.recorder.primitives.base import Outcome, Plan, Primitive, RopeState, Scene, Variation
+from knotlog.recorder.primitives.make_loop import MakeLoop
+from knotlog.recorder.primitives.open_loop import OpenLoop
+from knotlog.recorder.primitives.pass_through import PassThrough
+from knotlog.recorder.primitives.straighten import Straighten
+from knotlog.recorder.primitives.tighten import Tighten
+from knotlog.recorder.primitives.tuck_under import TuckUnder
 
 SEQUENCE: tuple[Primitive, ...] = (
     Straighten(),

@@ -10,15 +10,15 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.executor import StepTrace
-from recorder.geometry import Pose
-from recorder.memory import EndPlacement, Memory
+from knotlog.recorder.executor import StepTrace
+from knotlog.recorder.geometry import Pose
+from knotlog.recorder.memory import EndPlacement, Memory
 
 if TYPE_CHECKING:
-    from recorder.perception import RopeEstimate
-from recorder.topology import Topology
-from recorder.trajectory import GripperTrajectory, Waypoint
-from recorder.world import HOMES
+    from knotlog.recorder.perception import RopeEstimate
+from knotlog.recorder.topology import Topology
+from knotlog.recorder.trajectory import GripperTrajectory, Waypoint
+from knotlog.recorder.world import HOMES
 
 GRASP_HEIGHT_M = 0.006  # tool point just above the rope's centre line
 MIN_COVERAGE = 0.9  # of the footprint explained by the skeleton, to trust what is seen
@@ -74,7 +74,7 @@ class Variation:
 class Plan:
     """A step's trajectories, where the planner means the moved rope point to end up (the
     post-condition checks it got there), and what the robot remembers of this step when it
-    succeeds (`recorder.memory`): where it lays the working end down, and the loop's far
+    succeeds (`knotlog.recorder.memory`): where it lays the working end down, and the loop's far
     side as it saw it."""
 
     trajectories: tuple[GripperTrajectory, ...]

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from recorder.primitives.loop_geometry import Loop
+from knotlog.recorder.primitives.loop_geometry import Loop
 
 CELL_M = 0.004  # the footprint's raster
 TABLE_BAND_M = 0.06  # cloud points lower than this are rope lying on the table

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.topology import Topology
+from knotlog.recorder.topology import Topology
 
 
 def unit(v: NDArray[np.float64]) -> NDArray[np.float64]:

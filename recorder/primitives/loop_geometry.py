@@ -7,8 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.primitives.frames import loop_polyline, unit
-from recorder.topology import Topology
+from knotlog.recorder.primitives.frames import loop_polyline, unit
+from knotlog.recorder.topology import Topology
 
 
 @dataclass(frozen=True)

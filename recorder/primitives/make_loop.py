@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.camera import Workspace
-from recorder.memory import Memory
-from recorder.primitives.base import (
+from knotlog.recorder.camera import Workspace
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
     Outcome,
@@ -19,7 +19,7 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.frames import unit, xyz
+from knotlog.recorder.primitives.frames import unit, xyz
 
 PIN_FRACTION = 0.25
 START_FRACTION = 0.30  # the loop begins here, just past the pin

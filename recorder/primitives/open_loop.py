@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from recorder.exceptions import PlanningError
-from recorder.memory import Memory
-from recorder.primitives.base import (
+from knotlog.recorder.exceptions import PlanningError
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.primitives.base import (
     Motion,
     Outcome,
     Plan,
@@ -16,8 +16,8 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.frames import polygon_area, xyz
-from recorder.primitives.loop_geometry import first_loop
+from knotlog.recorder.primitives.frames import polygon_area, xyz
+from knotlog.recorder.primitives.loop_geometry import first_loop
 
 GOAL_TOLERANCE_M = 0.015  # the pulled side must reach its goal
 MIN_LOOP_AREA_M2 = 0.004

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.exceptions import PlanningError
-from recorder.memory import Memory
-from recorder.primitives.base import (
+from knotlog.recorder.exceptions import PlanningError
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
     Outcome,
@@ -19,10 +19,10 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.footprint_loop import footprint_loop
-from recorder.primitives.frames import unit, xyz
-from recorder.primitives.loop_geometry import first_loop
-from recorder.primitives.tucked_end import (
+from knotlog.recorder.primitives.footprint_loop import footprint_loop
+from knotlog.recorder.primitives.frames import unit, xyz
+from knotlog.recorder.primitives.loop_geometry import first_loop
+from knotlog.recorder.primitives.tucked_end import (
     END_APERTURE_M,
     REMEMBERED_APERTURE_M,
     REMEMBERED_BACK_M,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from recorder.memory import Memory
-from recorder.primitives.base import (
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.primitives.base import (
     Motion,
     Outcome,
     Plan,
@@ -16,8 +16,8 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.frames import end_to_end_m, unit, xyz
-from recorder.primitives.tighten import footprint_tips
+from knotlog.recorder.primitives.frames import end_to_end_m, unit, xyz
+from knotlog.recorder.primitives.tighten import footprint_tips
 
 STAGING_XY = np.array([0.40, -0.02])  # the working end is laid towards here, room for the loop
 REACH = 0.85  # of the rope's length, from the standing end: the rope ends up nearly straight

@@ -6,10 +6,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from recorder.exceptions import PlanningError
-from recorder.memory import Memory
-from recorder.perception import components
-from recorder.primitives.base import (
+from knotlog.recorder.exceptions import PlanningError
+from knotlog.recorder.memory import Memory
+from knotlog.recorder.perception import components
+from knotlog.recorder.primitives.base import (
     Motion,
     Outcome,
     Plan,
@@ -19,8 +19,8 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.frames import end_to_end_m, unit, xyz
-from recorder.world import HOMES
+from knotlog.recorder.primitives.frames import end_to_end_m, unit, xyz
+from knotlog.recorder.world import HOMES
 
 PULL_M = 0.07
 PULL_S = 1.2

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from recorder.exceptions import PlanningError
-from recorder.memory import EndPlacement, Memory
-from recorder.primitives.base import (
+from knotlog.recorder.exceptions import PlanningError
+from knotlog.recorder.memory import EndPlacement, Memory
+from knotlog.recorder.primitives.base import (
     GRASP_HEIGHT_M,
     Motion,
     Outcome,
@@ -22,8 +22,8 @@ from recorder.primitives.base import (
     Variation,
     across,
 )
-from recorder.primitives.frames import unit, xyz
-from recorder.primitives.loop_geometry import first_loop
+from knotlog.recorder.primitives.frames import unit, xyz
+from knotlog.recorder.primitives.loop_geometry import first_loop
 
 NEAR_SIDE = 0.25  # where on the loop (from its crossing) the near side is taken
 END_OUT_M = 0.035  # the end is laid this far outside it, so its tip ends clear of the strands

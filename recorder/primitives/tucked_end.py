@@ -10,11 +10,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from recorder.perception import components
+from knotlog.recorder.perception import components
 
 if TYPE_CHECKING:
-    from recorder.memory import EndPlacement
-    from recorder.perception import RopeEstimate
+    from knotlog.recorder.memory import EndPlacement
+    from knotlog.recorder.perception import RopeEstimate
 
 Grasp = tuple[NDArray[np.float64], NDArray[np.float64]]  # a point, and the rope's direction
 

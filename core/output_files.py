@@ -15,8 +15,8 @@ import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from recorder.exceptions import KnotlogError
-from recorder.terminal import printable
+from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import printable
 
 TEMPORARY_SUFFIX = ".tmp"
 _NAME_KEPT = 100  # characters of the final name in the temporary one

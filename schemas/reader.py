@@ -19,11 +19,11 @@ from typing import IO, Any
 from google.protobuf.message import DecodeError, Message
 from mcap.reader import NonSeekingReader, SeekingReader
 
-from recorder.exceptions import KnotlogError
-from recorder.log import messages, topics
-from schemas import SCHEMA_VERSION
-from schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
-from schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.core.errors import KnotlogError
+from knotlog.schemas import SCHEMA_VERSION, topics
+from knotlog.schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.message_classes import MESSAGE_CLASSES
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
@@ -200,7 +200,7 @@ class EpisodeReader:
 
     def decoded(self, topic: topics.Topic) -> Iterator[tuple[int, Message]]:
         """(log time ns, message) of one topic, decoded with knotlog's classes."""
-        cls = messages.MESSAGE_CLASSES[topic.schema]
+        cls = MESSAGE_CLASSES[topic.schema]
         for _, time_ns, data in self.raw_messages([topic.name]):
             try:
                 decoded = cls.FromString(data)

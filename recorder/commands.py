@@ -1,0 +1,179 @@
+"""The recorder's commands: `knotlog simulate`, `knotlog record` and `knotlog info`.
+
+Their top-level imports stay light (the simulator is imported when a command runs);
+`knotlog.cli` registers `COMMANDS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING
+
+from knotlog.core.cli import Command, positive_int
+from knotlog.core.progress import add_progress_argument
+from knotlog.recorder.episode_options import (
+    add_episode_arguments,
+    episode_settings,
+    step_target,
+)
+from knotlog.recorder.progress import StepProgress, StepTally
+from knotlog.recorder.simulator_import import simulator_import
+
+if TYPE_CHECKING:
+    from knotlog.recorder.records import EpisodeSettings, StepRecord
+
+COMMANDS: list[Command] = []  # in `knotlog --help` order
+
+
+def iter_episodes(
+    base_seed: int, settings: EpisodeSettings, *, steps: int | None, episodes: int | None
+) -> Iterator[tuple[int, Iterator[StepRecord]]]:
+    """`knotlog.recorder.episode.iter_episodes`, imported on first use."""
+    with simulator_import():
+        from knotlog.recorder.episode import iter_episodes as impl
+    return impl(base_seed, settings, steps=steps, episodes=episodes)
+
+
+# -- knotlog simulate -------------------------------------------------------------------
+
+# (field, width, alignment) of the table's columns; a longer value just widens its row.
+TABLE_COLUMNS = (
+    ("episode", 7, ">"),
+    ("step", 4, ">"),
+    ("attempted", 12, "<"),
+    ("label", 12, "<"),
+    ("reason", 14, "<"),
+    ("crossings_before", 16, "<"),
+    ("crossings_after", 15, "<"),
+    ("overhand", 8, "<"),
+)
+
+
+def table_row(values: Sequence[object]) -> str:
+    cells = (
+        f"{_table_cell(value):{align}{width}}"
+        for value, (_, width, align) in zip(values, TABLE_COLUMNS, strict=True)
+    )
+    return "  ".join(cells).rstrip()
+
+
+def _table_cell(value: object) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return str(value) if value != "" else "-"
+
+
+def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    add_episode_arguments(parser)
+    parser.add_argument("--format", choices=("table", "jsonl"), default="table")
+    add_progress_argument(parser)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    settings = episode_settings(args)
+    steps = step_target(args)
+    jsonl = args.format == "jsonl"
+    if not jsonl:
+        print(table_row([name for name, _, _ in TABLE_COLUMNS]), flush=True)
+    tally = StepTally()
+    progress = StepProgress(
+        tally, total_steps=steps, total_episodes=args.episodes, mode=args.progress
+    )
+    with progress:
+        for _, records in iter_episodes(args.seed, settings, steps=steps, episodes=args.episodes):
+            for record in records:
+                fields = record.result.as_dict()
+                line = json.dumps(fields) if jsonl else table_row(list(fields.values()))
+                print(line, flush=True)
+                tally.add(record.result)
+                progress.refresh()
+            tally.episodes += 1
+            progress.refresh()
+    summary = sys.stderr if jsonl else sys.stdout
+    if not jsonl:
+        print(file=summary)
+    print("\n".join(tally.summary_lines()), file=summary, flush=True)
+    return 0
+
+
+COMMANDS.append(
+    Command(
+        "simulate",
+        "run episodes and print each step's outcome, then a summary",
+        add_simulate_arguments,
+        run_simulate,
+    )
+)
+
+
+# -- knotlog record and knotlog info (recorder.log.commands runs them) ----------------
+
+DEFAULT_OUT = "logs/default"
+
+
+def add_record_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--out",
+        default=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"folder of the episode files (default: {DEFAULT_OUT})",
+    )
+    add_episode_arguments(parser)
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        metavar="K",
+        help="worker processes, each recording whole episodes (default: 1)",
+    )
+    parser.add_argument(
+        "--images", action="store_true", help="also log the camera's colour and depth images"
+    )
+    existing = parser.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--resume",
+        action="store_true",
+        help="complete the recording in a non-empty --out: keep finished episodes, "
+        "discard .partial files",
+    )
+    existing.add_argument(
+        "--overwrite", action="store_true", help="delete the episode files in --out first"
+    )
+    add_progress_argument(parser)
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from knotlog.recorder.log.commands import record
+
+    return record(args)
+
+
+def add_info_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("files", nargs="+", metavar="FILE", help="episode files (.mcap)")
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from knotlog.recorder.log.commands import info
+
+    return info(args)
+
+
+COMMANDS.append(
+    Command(
+        "record",
+        "record episodes to MCAP files, one per episode, with worker processes",
+        add_record_arguments,
+        run_record,
+    )
+)
+COMMANDS.append(
+    Command(
+        "info",
+        "summarise episode files: seed, steps and labels, topics, duration, size",
+        add_info_arguments,
+        run_info,
+    )
+)
