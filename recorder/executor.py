@@ -8,7 +8,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from knotlog.recorder.geometry import Pose
-from knotlog.recorder.trajectory import StepPlan
+from knotlog.recorder.gripper import Gripper
+from knotlog.recorder.trajectory import GripperTrajectory, StepPlan
 from knotlog.recorder.world import SETTLE_SPEED_M_S, World
 
 GRIPPER_SAMPLE_TICKS = 4  # 60 Hz at 240 Hz physics
@@ -61,57 +62,20 @@ def execute(world: World, plan: StepPlan) -> StepTrace:
     dt_ns = world.physics.time_step_ns
     n_ticks = int(np.ceil(plan.duration_s * 1e9 / dt_ns))
     tick_times_s = np.arange(n_ticks + 1, dtype=np.float64) * (dt_ns * 1e-9)
-    sampled = {t.gripper: t.sample(tick_times_s) for t in plan.trajectories}
-    # Only trajectories that ask for a narrower open jaw drive the fingers while open.
-    openings = {
-        t.gripper: t.openings(tick_times_s)
-        for t in plan.trajectories
-        if any(w.opening_m is not None for w in t.waypoints)
-    }
-    commanded: dict[str, float | None] = {}
+    drives = [_Drive.of(world, t, tick_times_s) for t in plan.trajectories]
     # While every gripper is open and high above a rope at rest (coming in from home,
     # going back), physics has nothing to do: the grippers are placed on their path and
     # the clock moves on. A rope that is still moving is simulated until it rests.
-    clear = _clear_of_the_rope(sampled, n_ticks + 1)
+    clear = _clear_of_the_rope(drives, n_ticks + 1)
     coasting = False
     for tick in range(n_ticks + 1):
         if not clear[tick]:
             coasting = False
         elif not coasting and tick % REST_CHECK_TICKS == 0:
             coasting = float(np.max(rope.link_speeds())) < SETTLE_SPEED_M_S
-        for name, (positions, quats, closed) in sampled.items():
-            gripper = world.grippers[name]
-            if coasting:
-                gripper.place_at(positions[tick], quats[tick])
-            else:
-                gripper.drive_to(positions[tick], quats[tick])
-            if name in openings and not gripper.closed and not closed[tick]:
-                opening = openings[name][tick]
-                if commanded.get(name, -1.0) != opening:
-                    gripper.set_opening(opening)
-                    commanded[name] = opening
-            if closed[tick] and not gripper.closed:
-                trace.grasps.append((name, gripper.close(rope.body_ids, rope.params.radius_m)))
-            elif not closed[tick] and gripper.closed:
-                gripper.open()
-                commanded.pop(name, None)  # open() went back to the widest opening
-            slipped = gripper.check_slip() if tick % 2 == 0 and not coasting else ()
-            if slipped:
-                trace.slips.append((name, slipped))
-        if tick % GRIPPER_SAMPLE_TICKS == 0:
-            for name, gripper in world.grippers.items():
-                trace.gripper_samples.append(
-                    GripperSample(
-                        world.time_ns,
-                        name,
-                        gripper.pose(),
-                        gripper.aperture_m(),
-                        gripper.closed,
-                        gripper.held_links,
-                    )
-                )
-        if tick % ROPE_SAMPLE_TICKS == 0:
-            trace.rope_samples.append(RopeSample(world.time_ns, rope.link_positions()))
+        for drive in drives:
+            drive.follow(tick, coasting=coasting, world=world, trace=trace)
+        _sample(world, tick, trace)
         if coasting:
             world.coast()
         else:
@@ -123,12 +87,77 @@ def execute(world: World, plan: StepPlan) -> StepTrace:
     return trace
 
 
-def _clear_of_the_rope(
-    sampled: dict[str, tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]],
-    n_ticks: int,
-) -> NDArray[np.bool_]:
+@dataclass
+class _Drive:
+    """One gripper's commanded path over a step's ticks, and the opening last commanded."""
+
+    name: str
+    gripper: Gripper
+    positions: NDArray[np.float64]
+    quats: NDArray[np.float64]
+    closed: NDArray[np.bool_]
+    # Only trajectories that ask for a narrower open jaw drive the fingers while open.
+    openings: list[float | None] | None
+    commanded_opening: float | None = None
+
+    @classmethod
+    def of(
+        cls, world: World, trajectory: GripperTrajectory, times_s: NDArray[np.float64]
+    ) -> _Drive:
+        positions, quats, closed = trajectory.sample(times_s)
+        narrows = any(w.opening_m is not None for w in trajectory.waypoints)
+        openings = trajectory.openings(times_s) if narrows else None
+        gripper = world.grippers[trajectory.gripper]
+        return cls(trajectory.gripper, gripper, positions, quats, closed, openings)
+
+    def follow(self, tick: int, *, coasting: bool, world: World, trace: StepTrace) -> None:
+        """Move to the tick's pose (placed while coasting), open, narrow or close the jaws
+        as commanded, and check for slip every other simulated tick."""
+        gripper = self.gripper
+        if coasting:
+            gripper.place_at(self.positions[tick], self.quats[tick])
+        else:
+            gripper.drive_to(self.positions[tick], self.quats[tick])
+        closed = self.closed[tick]
+        if self.openings is not None and not gripper.closed and not closed:
+            opening = self.openings[tick]
+            if self.commanded_opening != opening:
+                gripper.set_opening(opening)
+                self.commanded_opening = opening
+        if closed and not gripper.closed:
+            assert world.rope is not None
+            rope = world.rope
+            trace.grasps.append((self.name, gripper.close(rope.body_ids, rope.params.radius_m)))
+        elif not closed and gripper.closed:
+            gripper.open()
+            self.commanded_opening = None  # open() went back to the widest opening
+        slipped = gripper.check_slip() if tick % 2 == 0 and not coasting else ()
+        if slipped:
+            trace.slips.append((self.name, slipped))
+
+
+def _sample(world: World, tick: int, trace: StepTrace) -> None:
+    """The grippers' and the rope's samples due at this tick."""
+    if tick % GRIPPER_SAMPLE_TICKS == 0:
+        for name, gripper in world.grippers.items():
+            trace.gripper_samples.append(
+                GripperSample(
+                    world.time_ns,
+                    name,
+                    gripper.pose(),
+                    gripper.aperture_m(),
+                    gripper.closed,
+                    gripper.held_links,
+                )
+            )
+    if tick % ROPE_SAMPLE_TICKS == 0:
+        assert world.rope is not None
+        trace.rope_samples.append(RopeSample(world.time_ns, world.rope.link_positions()))
+
+
+def _clear_of_the_rope(drives: list[_Drive], n_ticks: int) -> NDArray[np.bool_]:
     """Per tick: every planned gripper is open and above CLEARANCE_M (the others are home)."""
     clear = np.ones(n_ticks, dtype=bool)
-    for positions, _, closed in sampled.values():
-        clear &= (positions[:, 2] >= CLEARANCE_M) & ~closed
+    for drive in drives:
+        clear &= (drive.positions[:, 2] >= CLEARANCE_M) & ~drive.closed
     return clear

@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import asdict, dataclass, fields
+from functools import partial
 from pathlib import Path
-from typing import Any
 
 import duckdb
+import pyarrow as pa
 
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.index import database
-from knotlog.analysis.learn.errors import DatasetError
 
 DDL = (
     "CREATE TABLE IF NOT EXISTS evaluations (dataset_hash VARCHAR NOT NULL, "
@@ -22,10 +23,45 @@ DDL = (
     "params_hash VARCHAR, error DOUBLE NOT NULL, ci_low DOUBLE, ci_high DOUBLE, "
     "max_category DOUBLE, evaluated_at TIMESTAMPTZ NOT NULL DEFAULT now())"
 )
-COLUMNS = (
-    "dataset_hash, settings_hash, settings, n_steps, section, protocol, C, feature_set, "
-    "params_hash, error, ci_low, ci_high, max_category"
+
+
+@dataclass(frozen=True)
+class EvaluationRow:
+    """One reported number, in the table's column order (`evaluated_at` is the default)."""
+
+    dataset_hash: str
+    settings_hash: str
+    settings: str  # the settings as JSON
+    n_steps: int
+    section: str  # paper, nested or permutation_control
+    protocol: str | None  # 90-10, leave-one-out or nested
+    C: float | None
+    feature_set: str
+    params_hash: str | None  # the feature set's parameters; None for the max category
+    error: float
+    ci_low: float | None
+    ci_high: float | None
+    max_category: float
+
+
+ARROW_SCHEMA = pa.schema(
+    [
+        ("dataset_hash", pa.string()),
+        ("settings_hash", pa.string()),
+        ("settings", pa.string()),
+        ("n_steps", pa.int32()),
+        ("section", pa.string()),
+        ("protocol", pa.string()),
+        ("C", pa.float64()),
+        ("feature_set", pa.string()),
+        ("params_hash", pa.string()),
+        ("error", pa.float64()),
+        ("ci_low", pa.float64()),
+        ("ci_high", pa.float64()),
+        ("max_category", pa.float64()),
+    ]
 )
+assert ARROW_SCHEMA.names == [f.name for f in fields(EvaluationRow)]
 
 
 def settings_hash(result: Evaluation) -> str:
@@ -33,98 +69,78 @@ def settings_hash(result: Evaluation) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def rows(result: Evaluation) -> list[tuple[Any, ...]]:
-    key = (
+def rows(result: Evaluation) -> list[EvaluationRow]:
+    """Every number of `result` that the table holds: the paper's rows (with the max
+    category as a feature set of its own), the nested errors, the permutation control."""
+    row = partial(
+        EvaluationRow,
         result.dataset_hash,
         settings_hash(result),
         json.dumps(result.settings.as_json(), sort_keys=True),
         result.n_steps,
     )
     params = {name: f["params_hash"] for name, f in result.feature_params.items()}
-    out: list[tuple[Any, ...]] = []
-    for row in result.paper:
-        out.append(
-            (
-                *key,
-                "paper",
-                row.protocol,
-                row.C,
-                "max_category",
-                None,
-                row.max_category,
-                None,
-                None,
-                row.max_category,
-            )
-        )
-        for name, error in row.errors.items():
+    out: list[EvaluationRow] = []
+    for p in result.paper:
+        for name, error in [("max_category", p.max_category), *p.errors.items()]:
             out.append(
-                (
-                    *key,
-                    "paper",
-                    row.protocol,
-                    row.C,
-                    name,
-                    params[name],
-                    error,
-                    None,
-                    None,
-                    row.max_category,
+                row(
+                    section="paper",
+                    protocol=p.protocol,
+                    C=p.C,
+                    feature_set=name,  # the max category first, as a feature set of its own
+                    params_hash=None if name == "max_category" else params[name],
+                    error=error,
+                    ci_low=None,
+                    ci_high=None,
+                    max_category=p.max_category,
                 )
             )
-    for name, r in result.nested.items():
-        out.append(
-            (
-                *key,
-                "nested",
-                "nested",
-                None,
-                name,
-                params[name],
-                r.error,
-                r.ci_low,
-                r.ci_high,
-                r.max_category,
-            )
+    out.extend(
+        row(
+            section="nested",
+            protocol="nested",
+            C=None,
+            feature_set=name,
+            params_hash=params[name],
+            error=r.error,
+            ci_low=r.ci_low,
+            ci_high=r.ci_high,
+            max_category=r.max_category,
         )
-    for name, c in result.permutation.items():
-        out.append(
-            (
-                *key,
-                "permutation_control",
-                "nested",
-                None,
-                name,
-                params[name],
-                c.error,
-                None,
-                None,
-                c.max_category,
-            )
+        for name, r in result.nested.items()
+    )
+    out.extend(
+        row(
+            section="permutation_control",
+            protocol="nested",
+            C=None,
+            feature_set=name,
+            params_hash=params[name],
+            error=c.error,
+            ci_low=None,
+            ci_high=None,
+            max_category=c.max_category,
         )
+        for name, c in result.permutation.items()
+    )
     return out
 
 
 def write(result: Evaluation, db_path: Path) -> int:
     """Replace this dataset's and settings' rows; the number of rows written."""
     new = rows(result)
-    try:
-        con = duckdb.connect(database.database_name(db_path))
-    except duckdb.Error as e:
-        why = " ".join(str(e).split())
-        if "lock" in why.lower():
-            why = "it is in use by another process"
-        raise DatasetError(f"cannot write the evaluations table to {db_path}: {why}") from e
+    table = pa.Table.from_pylist([asdict(r) for r in new], schema=ARROW_SCHEMA)
+    con = database.connect(db_path)
     try:
         con.execute(DDL)
-        with database.transaction(con):
-            con.execute(
-                "DELETE FROM evaluations WHERE dataset_hash = ? AND settings_hash = ?",
-                [new[0][0], new[0][1]] if new else ["", ""],
-            )
-            if new:
-                marks = ", ".join("?" * 13)
-                con.executemany(f"INSERT INTO evaluations ({COLUMNS}) VALUES ({marks})", new)
+        database.replace_rows(
+            con,
+            "evaluations",
+            table,
+            delete_where="dataset_hash = ? AND settings_hash = ?",
+            parameters=[result.dataset_hash, settings_hash(result)],
+        )
     except duckdb.Error as e:
         raise database.write_failed(db_path, e) from e
     finally:

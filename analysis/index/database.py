@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import contextlib
 import os
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 import duckdb
+import pyarrow as pa
 
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import printable
@@ -75,6 +76,44 @@ def transaction(con: duckdb.DuckDBPyConnection) -> Iterator[None]:
         with contextlib.suppress(duckdb.Error):
             con.execute("ROLLBACK")
         raise
+
+
+INCOMING = "incoming_rows"  # the name `replace_rows` gives the new rows in its statements
+
+
+def replace_rows(
+    con: duckdb.DuckDBPyConnection,
+    table: str,
+    rows: pa.Table,
+    *,
+    delete_where: str,
+    parameters: Sequence[object] = (),
+) -> None:
+    """Replace rows of `table` in one transaction: delete those `delete_where` selects
+    (it may name the new rows as `incoming_rows`), then insert `rows`, an Arrow table whose
+    columns are the table's first columns, in order (later ones take their defaults).
+
+    Parameters
+    ----------
+    con
+        An open, writable connection.
+    table
+        The table's name (knotlog's own; never user text).
+    rows
+        The new rows.
+    delete_where
+        An SQL condition on `table`'s rows, with `?` for `parameters`.
+    parameters
+        The values of the condition's `?`s.
+    """
+    columns = ", ".join(rows.column_names)
+    con.register(INCOMING, rows)
+    try:
+        with transaction(con):
+            con.execute(f"DELETE FROM {table} WHERE {delete_where}", list(parameters))
+            con.execute(f"INSERT INTO {table} ({columns}) SELECT * FROM {INCOMING}")
+    finally:
+        con.unregister(INCOMING)
 
 
 def write_failed(path: Path, error: duckdb.Error) -> KnotlogError:

@@ -20,7 +20,7 @@ import duckdb
 import numpy as np
 from numpy.typing import NDArray
 
-from knotlog.analysis.index.database import database_name
+from knotlog.analysis.index import database
 from knotlog.analysis.learn.errors import DatasetError
 
 
@@ -86,13 +86,7 @@ def blocks_of(kind: str, n_features: int, params: dict[str, Any]) -> tuple[Block
 def connect_read_only(db_path: Path) -> duckdb.DuckDBPyConnection:
     if not db_path.is_file():
         raise DatasetError(f"no index at {db_path}; make one with `knotlog index`")
-    try:
-        return duckdb.connect(database_name(db_path), read_only=True)
-    except duckdb.Error as e:
-        why = " ".join(str(e).split())
-        if "lock" in why.lower():
-            why = "it is in use by another process; try again when it finishes"
-        raise DatasetError(f"cannot open the index {db_path}: {why}") from e
+    return database.connect(db_path, read_only=True)
 
 
 def load(db_path: Path, kinds: Sequence[str]) -> Dataset:

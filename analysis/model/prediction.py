@@ -144,13 +144,9 @@ def write_predictions(db_path: Path, model_hash: str, rows: Sequence[StepPredict
     con = open_index(db_path)
     try:
         con.execute(PREDICTIONS_DDL)
-        con.register("new_predictions", table)
-        try:
-            with database.transaction(con):
-                con.execute("DELETE FROM predictions WHERE model_hash = ?", [model_hash])
-                con.execute("INSERT INTO predictions SELECT * FROM new_predictions")
-        finally:
-            con.unregister("new_predictions")
+        database.replace_rows(
+            con, "predictions", table, delete_where="model_hash = ?", parameters=[model_hash]
+        )
         (n,) = con.execute("SELECT count(*) FROM predictions").fetchone() or (0,)
     except duckdb.Error as e:
         raise KnotlogError(

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import rerun as rr
@@ -23,6 +25,7 @@ from knotlog.analysis.review.blueprint import default_blueprint
 from knotlog.core.cli import PROG, warn
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import printable
+from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 DEFAULT_DB = "logs/default/index.duckdb"
 PLAYLIST_NAME = "review.rrd"  # the default --save of --where, next to the database
@@ -120,32 +123,12 @@ def _run_where(args: argparse.Namespace) -> int:
         warn(note)
     if not chosen:
         raise KnotlogError(f"no indexed step matches {args.where!r}")
-    episodes: dict[Path, episode.Episode] = {}
-    ids: dict[Path, int] = {}
-    for item in chosen:
-        if item.path in ids:
-            continue
-        ids[item.path] = item.episode_id
-        try:
-            episodes[item.path] = episode.load(item.path)
-        except KnotlogError as e:
-            n = sum(1 for c in chosen if c.path == item.path)
-            warn(f"{e}; skipping its {_count(n, 'selected step')}")
+    episodes = _load_episodes(chosen)
     if args.model is not None:
+        ids = {item.path: item.episode_id for item in chosen}
         shown = predictions.from_model(args.model, [(ids[p], p) for p in episodes])
-    playlist = []
-    for item in chosen:
-        ep = episodes.get(item.path)
-        if ep is None:
-            continue
-        step = next((s for s in ep.steps if s.index == item.step), None)
-        if step is None:
-            warn(f"{item.path}: step {item.step} is not in the file (re-index it); skipping it")
-            continue
-        playlist.append((item.episode_id, ep, step))
-    if not playlist:
-        raise KnotlogError(f"none of the {len(chosen)} selected steps could be read")
-    parts = [f"{ep.content_hash}:{step.index}" for _, ep, step in playlist]
+    playlist = _playlist(chosen, episodes)
+    parts = [f"{s.episode.content_hash}:{s.step.index}" for s in playlist]
     with output.delivered(sink) as target:
         rec, served = output.open_recording(
             target,
@@ -155,17 +138,66 @@ def _run_where(args: argparse.Namespace) -> int:
         )
         at_ns = 0
         with serving.stopped_on_error(served):
-            for ordinal, (key, ep, step) in enumerate(playlist):
+            for ordinal, s in enumerate(playlist):
                 at_ns = recording.log_step(
-                    rec, ep, step, key=key, predictions=shown, at_ns=at_ns, sequence=ordinal
+                    rec,
+                    s.episode,
+                    s.step,
+                    key=s.key,
+                    predictions=shown,
+                    at_ns=at_ns,
+                    sequence=ordinal,
                 )
             _deliver(rec, target)
-    labels = {(key, step.index): step.label for key, _, step in playlist}
+    labels = {(s.key, s.step.index): s.step.label for s in playlist}
     summary = (
-        f"{_count(len(playlist), 'step')} of {_count(len({k for k, _, _ in playlist}), 'episode')} "
+        f"{_count(len(playlist), 'step')} of {_count(len({s.key for s in playlist}), 'episode')} "
         f"where {args.where}" + _verdicts(shown, labels)
     )
     return _finish(rec, sink, served, summary)
+
+
+@dataclass(frozen=True)
+class _PlaylistStep:
+    key: int  # the step's episode_id in the index
+    episode: episode.Episode
+    step: StepResult
+
+
+def _load_episodes(chosen: Sequence[selection.SelectedStep]) -> dict[Path, episode.Episode]:
+    """Each selected step's episode file, read once; one that cannot be read is a warning
+    naming how many selected steps it takes with it."""
+    episodes: dict[Path, episode.Episode] = {}
+    failed: set[Path] = set()
+    for item in chosen:
+        if item.path in episodes or item.path in failed:
+            continue
+        try:
+            episodes[item.path] = episode.load(item.path)
+        except KnotlogError as e:
+            failed.add(item.path)
+            n = sum(1 for c in chosen if c.path == item.path)
+            warn(f"{e}; skipping its {_count(n, 'selected step')}")
+    return episodes
+
+
+def _playlist(
+    chosen: Sequence[selection.SelectedStep], episodes: dict[Path, episode.Episode]
+) -> list[_PlaylistStep]:
+    """The selected steps that could be read, in the selection's order."""
+    playlist = []
+    for item in chosen:
+        ep = episodes.get(item.path)
+        if ep is None:
+            continue
+        step = next((s for s in ep.steps if s.index == item.step), None)
+        if step is None:
+            warn(f"{item.path}: step {item.step} is not in the file (re-index it); skipping it")
+            continue
+        playlist.append(_PlaylistStep(item.episode_id, ep, step))
+    if not playlist:
+        raise KnotlogError(f"none of the {len(chosen)} selected steps could be read")
+    return playlist
 
 
 def _count(n: int, noun: str) -> str:
