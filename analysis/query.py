@@ -24,6 +24,7 @@ import duckdb
 
 from knotlog.analysis import readonly_sql
 from knotlog.core.terminal import printable
+from knotlog.core.text_table import aligned
 
 FORMATS = ("table", "csv", "json")
 FILES_HINT = "; `knotlog query --allow-files` reads files (and never writes them)"
@@ -90,22 +91,14 @@ def write(
     else:  # for a terminal: text from the files (names, messages) is escaped
         cells = [[printable(_cell(v)) for v in row] for row in rows]
         names = [printable(n) for n in names]
-        widths = [max([len(n), *(len(r[i]) for r in cells)]) for i, n in enumerate(names)]
         numeric = [
-            all(isinstance(row[i], int | float) and not isinstance(row[i], bool) for row in rows)
-            and bool(rows)
+            i
             for i in range(len(names))
-        ]
-
-        def line(values: Sequence[str]) -> str:
-            parts = (
-                f"{v:>{w}}" if num else f"{v:<{w}}"
-                for v, w, num in zip(values, widths, numeric, strict=True)
+            if rows
+            and all(
+                isinstance(row[i], int | float) and not isinstance(row[i], bool) for row in rows
             )
-            return "  ".join(parts).rstrip()
-
-        out.write(line(names) + "\n")
-        out.write("  ".join("-" * w for w in widths) + "\n")
-        for row_cells in cells:
-            out.write(line(row_cells) + "\n")
+        ]
+        for text in aligned([names, *cells], right=numeric, header_rule=True):
+            out.write(text + "\n")
         out.write(f"({len(rows)} row{'' if len(rows) == 1 else 's'})\n")

@@ -46,10 +46,16 @@ def _escape(char: str) -> str:
     return f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"
 
 
+def flattened(value: object) -> str:
+    """`value` (an exception, say) as text on one line: whitespace runs, newlines
+    included, become one space. Not escaped: for a message the CLI prints with
+    `one_line`."""
+    return " ".join(str(value).split())
+
+
 def one_line(value: object) -> str:
-    """`value` as text on one line, safe to print: whitespace runs (newlines included)
-    become one space, then `printable`."""
-    return printable(" ".join(str(value).split()))
+    """`value` as text on one line, safe to print: `flattened`, then `printable`."""
+    return printable(flattened(value))
 
 
 class OutputError(OSError):

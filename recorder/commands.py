@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from knotlog.core.cli import Command, positive_int
 from knotlog.core.progress import add_progress_argument
+from knotlog.core.text_table import aligned
 from knotlog.recorder.episode_options import (
     add_episode_arguments,
     episode_settings,
@@ -53,11 +54,12 @@ TABLE_COLUMNS = (
 
 
 def table_row(values: Sequence[object]) -> str:
-    cells = (
-        f"{_table_cell(value):{align}{width}}"
-        for value, (_, width, align) in zip(values, TABLE_COLUMNS, strict=True)
-    )
-    return "  ".join(cells).rstrip()
+    """One line of the table, its columns where the header's are."""
+    cells = [_table_cell(value) for value in values]
+    widths = [width for _, width, _ in TABLE_COLUMNS]
+    right = [i for i, (_, _, align) in enumerate(TABLE_COLUMNS) if align == ">"]
+    (line,) = aligned([cells], right=right, min_widths=widths)
+    return line
 
 
 def _table_cell(value: object) -> str:

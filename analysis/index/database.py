@@ -13,7 +13,7 @@ import duckdb
 import pyarrow as pa
 
 from knotlog.core.errors import KnotlogError
-from knotlog.core.terminal import printable
+from knotlog.core.terminal import flattened, printable
 
 
 def database_name(path: Path) -> str:
@@ -54,13 +54,9 @@ def connect(
                 f"the index {printable(shown)} is {holder} another process; "
                 "try again when it finishes"
             ) from e
-        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {flattened(e)}") from e
     except duckdb.Error as e:
-        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
-
-
-def _one_line(error: BaseException) -> str:
-    return " ".join(str(error).split())
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {flattened(e)}") from e
 
 
 @contextlib.contextmanager
@@ -118,4 +114,4 @@ def replace_rows(
 
 def write_failed(path: Path, error: duckdb.Error) -> KnotlogError:
     """The one-line error of a write to the index at `path` that DuckDB refused."""
-    return KnotlogError(f"cannot write to the index {printable(path)}: {_one_line(error)}")
+    return KnotlogError(f"cannot write to the index {printable(path)}: {flattened(error)}")

@@ -21,6 +21,7 @@ from knotlog.analysis.model import ovo
 from knotlog.analysis.model.errors import ModelMismatchError
 from knotlog.analysis.model.modelfile import Model
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 
 @dataclass(frozen=True)
@@ -149,9 +150,7 @@ def write_predictions(db_path: Path, model_hash: str, rows: Sequence[StepPredict
         )
         (n,) = con.execute("SELECT count(*) FROM predictions").fetchone() or (0,)
     except duckdb.Error as e:
-        raise KnotlogError(
-            f"cannot write predictions to {db_path}: {' '.join(str(e).split())}"
-        ) from e
+        raise KnotlogError(f"cannot write predictions to {db_path}: {flattened(e)}") from e
     finally:
         con.close()
     return int(n)

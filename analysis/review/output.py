@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from knotlog.analysis.review import serving
 from knotlog.core import output_files
 from knotlog.core.errors import KnotlogError
-from knotlog.core.terminal import printable
+from knotlog.core.terminal import flattened, printable
 
 APPLICATION_ID = "knotlog_review"
 _NAMESPACE = uuid.UUID("6f1d7c52-2a55-4d55-9a3e-7b0c7f9e1a10")  # knotlog review recordings
@@ -74,7 +74,7 @@ def _attach(rec: rr.RecordingStream, sink: Sink, blueprint: rrb.Blueprint) -> se
         try:
             rec.save(sink.partial, default_blueprint=blueprint)
         except Exception as e:
-            raise KnotlogError(f"cannot write {printable(sink.path)}: {_one_line(e)}") from e
+            raise KnotlogError(f"cannot write {printable(sink.path)}: {flattened(e)}") from e
         return None
     if sink.kind == "spawn":
         viewer = Path(sys.executable).with_name("rerun")  # rerun-sdk's, in this environment
@@ -83,15 +83,11 @@ def _attach(rec: rr.RecordingStream, sink: Sink, blueprint: rrb.Blueprint) -> se
         try:
             rec.spawn(default_blueprint=blueprint)
         except Exception as e:
-            raise KnotlogError(f"cannot spawn the rerun viewer: {_one_line(e)}") from e
+            raise KnotlogError(f"cannot spawn the rerun viewer: {flattened(e)}") from e
         return None
     return serving.start(
         rec, bind=sink.bind, grpc_port=sink.grpc_port, web_port=sink.web_port, blueprint=blueprint
     )
-
-
-def _one_line(error: BaseException) -> str:
-    return " ".join(str(error).split())
 
 
 def close(rec: rr.RecordingStream, sink: Sink) -> None:
@@ -102,5 +98,5 @@ def close(rec: rr.RecordingStream, sink: Sink) -> None:
         with contextlib.suppress(Exception):
             rec.disconnect()
         what = f"cannot write {printable(sink.path)}: " if sink.kind == "save" else ""
-        raise KnotlogError(f"{what}the recording could not be delivered: {_one_line(e)}") from e
+        raise KnotlogError(f"{what}the recording could not be delivered: {flattened(e)}") from e
     rec.disconnect()

@@ -14,6 +14,7 @@ import duckdb
 
 from knotlog.analysis.review.texts import Prediction
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 
 def from_model(
@@ -29,7 +30,7 @@ def from_model(
         except KnotlogError:
             raise
         except Exception as e:
-            why = " ".join(str(e).split())
+            why = flattened(e)
             raise KnotlogError(f"--model: {model_file}: {type(e).__name__}: {why}") from e
         for step, label, confidence in triples:
             out[(key, int(step))] = Prediction(str(label), float(confidence))
@@ -58,7 +59,7 @@ def from_index(
             [chosen],
         ).fetchall()
     except duckdb.Error as e:
-        why = " ".join(str(e).split())
+        why = flattened(e)
         return {}, f"cannot read the index's predictions table ({why}); showing none"
     out = {(int(e), int(s)): Prediction(str(p), float(c)) for e, s, p, c in rows}
     note = None

@@ -13,6 +13,7 @@ import duckdb
 from knotlog.analysis import readonly_sql
 from knotlog.analysis.index import keys
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ def select(con: duckdb.DuckDBPyConnection, db_path: Path, where: str) -> list[Se
         joined = matching.join(paths, "episode_id").project("episode_id, step, path")
         rows = joined.order("episode_id, step").fetchall()
     except duckdb.ParserException as e:
-        message = " ".join(str(e).split())
+        message = flattened(e)
         raise readonly_sql.SqlError(f"--where {where!r} is not one SQL condition: {message}") from e
     except duckdb.Error as e:
         raise readonly_sql.sql_error(e) from e

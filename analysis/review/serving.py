@@ -31,6 +31,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 LOOPBACK = "127.0.0.1"
 SERVER_MEMORY_LIMIT = "1GiB"  # what rerun-sdk's serve_grpc buffers for late viewers
@@ -197,7 +198,7 @@ def serve_until_interrupted(rec: rr.RecordingStream, served: Served) -> int:
         try:
             rec.flush(timeout_sec=60)
         except Exception as e:
-            raise KnotlogError(f"serving failed: {' '.join(str(e).split())}") from e
+            raise KnotlogError(f"serving failed: {flattened(e)}") from e
         status = served.process.wait()
         raise KnotlogError(f"the rerun server stopped (status {status}): {served.failure()}")
     except KeyboardInterrupt:

@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections import defaultdict
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from knotlog.core.cli import PROG
 from knotlog.core.terminal import one_line, printable
+from knotlog.core.text_table import aligned
 from knotlog.recorder.episode_options import episode_settings, step_target
 from knotlog.recorder.log import dataset, platform_info
 from knotlog.recorder.log.recording import EpisodeDone, RecordConfig
@@ -160,11 +160,11 @@ def describe(log: EpisodeReader) -> list[str]:
         span = f"{_seconds(r.start_time_ns)} - {_seconds(r.end_time_ns)}"
         texts = (r.attempted, r.label, r.reason, crossings)  # the file's words: escaped
         rows.append((str(r.index), *map(printable, texts), span))
-    lines += _table(rows, indent=4, right=(0,))
+    lines += aligned(rows, indent=4, right=(0,))
     lines.append("  topics")
     rows = [("topic", "schema", "messages", "rate", "while active")]
     rows += [_topic_row(t, duration_ns) for t in log.topic_summaries()]
-    lines += _table(rows, indent=4, right=(2, 3, 4))
+    lines += aligned(rows, indent=4, right=(2, 3, 4))
     return lines
 
 
@@ -174,18 +174,6 @@ def _topic_row(t: TopicSummary, duration_ns: int) -> tuple[str, ...]:
     if t.median_period_ns:
         active = f"{1e9 / t.median_period_ns:.1f} Hz"
     return (printable(t.topic), printable(t.schema), f"{t.messages:,}", rate, active)
-
-
-def _table(rows: Sequence[Sequence[str]], *, indent: int, right: tuple[int, ...]) -> list[str]:
-    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
-    out = []
-    for row in rows:
-        cells = [
-            cell.rjust(width) if i in right else cell.ljust(width)
-            for i, (cell, width) in enumerate(zip(row, widths, strict=True))
-        ]
-        out.append(" " * indent + "  ".join(cells).rstrip())
-    return out
 
 
 def _seconds(ns: int) -> str:
