@@ -4,41 +4,14 @@ record tests."""
 
 from __future__ import annotations
 
-import resource
-import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from knotlog_runner import run_knotlog
 
-REPO = Path(__file__).resolve().parents[1]
 # A reduced but real setting: three episodes of at most two steps, with images.
 SMALL_RECORDING = ("--episodes", "3", "--max-steps", "2", "--images", "--seed", "0")
-
-
-# The address space of a capped run: an input that makes knotlog allocate without bound
-# then fails as MemoryError instead of swapping the machine.
-MEMORY_CAP = 3 << 30
-
-
-def run_knotlog(
-    *args: str, timeout: float = 300, memory_cap: int | None = None
-) -> subprocess.CompletedProcess[str]:
-    """`knotlog ARGS` in a new process; its address space capped at `memory_cap` bytes."""
-
-    def cap() -> None:
-        assert memory_cap is not None
-        resource.setrlimit(resource.RLIMIT_AS, (memory_cap, memory_cap))
-
-    return subprocess.run(
-        [sys.executable, "-m", "knotlog", *args],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        timeout=timeout,
-        check=False,
-        preexec_fn=cap if memory_cap else None,
-    )
 
 
 def _record(out: Path, workers: int) -> Path:

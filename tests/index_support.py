@@ -1,6 +1,6 @@
-"""Helpers of the index tests: copies of the session's recording, `knotlog` run in this
-process, and what the recorded files hold, read with nothing but the mcap library and
-the message classes (not with the indexer's code)."""
+"""Helpers of the index tests: copies of the session's recording, and what the recorded
+files hold, read with nothing but the mcap library and the message classes (not with the
+indexer's code)."""
 
 from __future__ import annotations
 
@@ -12,28 +12,12 @@ from typing import Any
 
 import duckdb
 import numpy as np
-import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
-from knotlog.cli import main
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
-
-
-@dataclass
-class Run:
-    code: int
-    out: str
-    err: str
-
-
-def knotlog(capsys: pytest.CaptureFixture[str], *args: str) -> Run:
-    capsys.readouterr()
-    code = main(list(args))
-    captured = capsys.readouterr()
-    return Run(code, captured.out, captured.err)
 
 
 def copy_episodes(source: Path, target: Path, count: int | None = None) -> list[Path]:

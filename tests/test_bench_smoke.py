@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import REPO
+from knotlog_runner import REPO
 
 from bench import page
 

@@ -8,17 +8,16 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from importlib.metadata import version
-from pathlib import Path
 
 import numpy as np
 import pytest
+from knotlog_runner import run_knotlog
 
 from knotlog import cli
 from knotlog.recorder import commands as recorder_commands
 from knotlog.recorder.exceptions import InvalidSettingError
 from knotlog.recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
 
-REPO = Path(__file__).resolve().parents[1]
 FIELDS = [
     "episode",
     "step",
@@ -32,14 +31,7 @@ FIELDS = [
 
 
 def knotlog(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "knotlog", *args],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        timeout=60,
-        check=False,
-    )
+    return run_knotlog(*args, timeout=60)
 
 
 def fake_record(seed: int, step: int) -> StepRecord:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import re
 
-from conftest import REPO
+from knotlog_runner import REPO
 
 from knotlog import cli
 

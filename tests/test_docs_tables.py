@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from conftest import REPO
+from knotlog_runner import REPO
 
 from knotlog.analysis.evaluate.table import DDL as EVALUATIONS_DDL
 from knotlog.analysis.features.store import FEATURES_DDL

@@ -10,7 +10,7 @@ from typing import Any
 
 import duckdb
 import pytest
-from index_support import knotlog
+from knotlog_runner import knotlog
 from learn_support import CLASSES, add_features, synthetic_index
 
 FAST = ("--repeats", "1", "--permutations", "1", "--progress", "never")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import MEMORY_CAP, run_knotlog
+from knotlog_runner import MEMORY_CAP, run_knotlog
 
 from knotlog.analysis.features import TrajectoryShapeContext, VFHBaseline, transformers
 from knotlog.analysis.features.base import StepFeatures

@@ -8,29 +8,21 @@ import hashlib
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import duckdb
 import pytest
 from index_support import copy_episodes, rows
+from knotlog_runner import run_knotlog
 
 from knotlog.analysis.features import TrajectoryOnly, TrajectoryShapeContext
 
-REPO = Path(__file__).resolve().parents[1]
 TSC_DEFAULT = 2 * 10 * 15 * 11 * 12  # grippers x T x bins
 TRAJ_DEFAULT = 2 * (3 * 10 + 1)
 
 
 def knotlog(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "knotlog", *args],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        timeout=600,
-        check=False,
-    )
+    return run_knotlog(*args, timeout=600)
 
 
 def indexed(recording: Path, target: Path, *options: str) -> Path:

@@ -13,9 +13,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import run_knotlog
 from disk_support import tmpfs
-from index_support import copy_episodes, knotlog, rows, snapshot
+from index_support import copy_episodes, rows, snapshot
+from knotlog_runner import knotlog, run_knotlog
 
 from knotlog.core import output_files
 from knotlog.core.errors import KnotlogError

@@ -7,7 +7,8 @@ import shutil
 from pathlib import Path
 
 import pytest
-from index_support import copy_episodes, knotlog, rewritten, rows
+from index_support import copy_episodes, rewritten, rows
+from knotlog_runner import knotlog
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import Writer

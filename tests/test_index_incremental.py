@@ -8,7 +8,8 @@ import shutil
 from pathlib import Path
 
 import pytest
-from index_support import copy_episodes, knotlog, recorded, rows, snapshot
+from index_support import copy_episodes, recorded, rows, snapshot
+from knotlog_runner import knotlog
 
 from knotlog.analysis.index import indexer
 

@@ -10,7 +10,8 @@ import shutil
 from pathlib import Path
 
 import pytest
-from index_support import copy_episodes, knotlog, rows, snapshot
+from index_support import copy_episodes, rows, snapshot
+from knotlog_runner import knotlog
 
 from knotlog.analysis.index import keys
 from knotlog.analysis.review import selection

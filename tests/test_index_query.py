@@ -10,9 +10,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from index_support import copy_episodes, knotlog, rows
-
-REPO = Path(__file__).resolve().parents[1]
+from index_support import copy_episodes, rows
+from knotlog_runner import knotlog, run_knotlog
 
 
 @pytest.fixture(scope="module")
@@ -108,32 +107,16 @@ def test_index_being_written_by_another_process(
 
 def test_the_knotlog_program(db: Path) -> None:
     """Both commands through the installed entry point's module, with no traceback."""
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "knotlog",
-            "query",
-            "SELECT count(*) AS n FROM episodes",
-            "--db",
-            str(db),
-            "--format",
-            "csv",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        check=False,
+    done = run_knotlog(
+        "query",
+        "SELECT count(*) AS n FROM episodes",
+        "--db",
+        str(db),
+        "--format",
+        "csv",
         timeout=60,
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines() == ["n", str(rows(db, "SELECT count(*) FROM episodes")[0][0])]
-    listed = subprocess.run(
-        [sys.executable, "-m", "knotlog", "--help"],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        check=False,
-        timeout=60,
-    )
+    listed = run_knotlog("--help", timeout=60)
     assert "index" in listed.stdout and "query" in listed.stdout

@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from index_support import copy_episodes, knotlog, recorded, rows
+from index_support import copy_episodes, recorded, rows
+from knotlog_runner import knotlog
 from policy_support import record_misaimed_episode
 
 from knotlog.analysis.index import decode

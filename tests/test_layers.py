@@ -16,8 +16,8 @@ from importlib.metadata import distribution
 from pathlib import Path
 
 import pytest
+from knotlog_runner import REPO
 
-REPO = Path(__file__).resolve().parents[1]
 # Each layer (a subpackage of `knotlog`, in the repository folder of the same name) and
 # the layers it may import, bottom to top, as ARCHITECTURE.md draws them. The root
 # package `knotlog` holds only the version and may be imported by every layer.

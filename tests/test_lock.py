@@ -7,7 +7,7 @@ import tomllib
 from importlib import metadata
 
 import pytest
-from conftest import REPO
+from knotlog_runner import REPO
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 

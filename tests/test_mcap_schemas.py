@@ -4,7 +4,6 @@ descriptor sets (docs/log-format.md's topic table is checked in test_docs_tables
 from __future__ import annotations
 
 import importlib.util
-from pathlib import Path
 
 import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -12,8 +11,6 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from knotlog.recorder.log import messages
 from knotlog.schemas import SCHEMA_VERSION, build, topics
 from knotlog.schemas.descriptors import file_descriptor_set
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.skipif(importlib.util.find_spec("grpc_tools") is None, reason="needs grpcio-tools")

@@ -16,7 +16,8 @@ from typing import Any
 import duckdb
 import numpy as np
 import pytest
-from index_support import copy_episodes, knotlog
+from index_support import copy_episodes
+from knotlog_runner import knotlog
 
 from knotlog.analysis.model import (
     ModelFileError,

@@ -16,7 +16,7 @@ from typing import Any
 import duckdb
 import numpy as np
 import pytest
-from index_support import knotlog
+from knotlog_runner import knotlog
 from learn_support import CLASSES, synthetic_index, trained_model
 
 from knotlog.analysis.features import store

@@ -21,9 +21,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import MEMORY_CAP, run_knotlog
 from disk_support import tmpfs
-from index_support import knotlog
+from knotlog_runner import MEMORY_CAP, knotlog, run_knotlog
 from learn_support import trained_model
 
 from knotlog.analysis.features import TrajectoryShapeContext

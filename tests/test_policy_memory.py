@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_knotlog
+from knotlog_runner import run_knotlog
 
 from knotlog.recorder.log import messages
 from knotlog.recorder.memory import EndPlacement, Memory

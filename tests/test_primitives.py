@@ -13,13 +13,12 @@ import collections
 import json
 import os
 import subprocess
-import sys
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 import pytest
-from conftest import REPO
+from knotlog_runner import run_knotlog, start_knotlog
 from scipy.stats import binom
 
 from knotlog.recorder.environment import Environment
@@ -76,8 +75,8 @@ class Run:
 def nominal_runs() -> dict[str, Run]:
     """The first NOMINAL_EPISODES nominal episodes, run by `knotlog simulate` once with
     each of numpy's SIMD paths, in two processes at once."""
-    command = [sys.executable, "-m", "knotlog", "simulate", "--episodes"]
-    command += [str(NOMINAL_EPISODES), "--noise", "0", "--format", "jsonl", "--progress", "never"]
+    command = ["simulate", "--episodes", str(NOMINAL_EPISODES), "--noise", "0"]
+    command += ["--format", "jsonl", "--progress", "never"]
     if "NPY_DISABLE_CPU_FEATURES" in os.environ:  # the suite itself runs on baseline paths
         return {"this run's": _finish(_start(command, {}))}
     started = {name: _start(command, extra) for name, extra in SIMD_PATHS.items()}
@@ -85,14 +84,7 @@ def nominal_runs() -> dict[str, Run]:
 
 
 def _start(command: list[str], extra: dict[str, str]) -> subprocess.Popen[str]:
-    return subprocess.Popen(
-        command,
-        cwd=REPO,
-        env={**os.environ, **extra},
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    return start_knotlog(*command, env={**os.environ, **extra})
 
 
 def _finish(process: subprocess.Popen[str]) -> Run:
@@ -153,9 +145,9 @@ def test_a_grasp_aimed_five_centimetres_beside_the_rope_is_a_missed_grasp() -> N
 
 
 def test_the_same_seed_prints_identical_jsonl_twice() -> None:
-    command = [sys.executable, "-m", "knotlog", "simulate", "--episodes", "1"]
-    command += ["--seed", "7", "--format", "jsonl", "--progress", "never"]
-    runs = [subprocess.run(command, capture_output=True, text=True, check=True) for _ in "ab"]
+    command = ("simulate", "--episodes", "1", "--seed", "7", "--format", "jsonl")
+    runs = [run_knotlog(*command, "--progress", "never") for _ in "ab"]
+    assert [r.returncode for r in runs] == [0, 0]
     assert runs[0].stdout == runs[1].stdout
     assert runs[0].stdout.count("\n") >= 1
 

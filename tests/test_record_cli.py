@@ -8,13 +8,13 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from conftest import REPO, SMALL_RECORDING, run_knotlog
+from conftest import SMALL_RECORDING
+from knotlog_runner import run_knotlog, start_knotlog
 from mcap.reader import NonSeekingReader, make_reader
 
 
@@ -142,13 +142,7 @@ def test_resume_refuses_files_recorded_with_other_settings(
 
 def start_recording(out: Path, *args: str) -> subprocess.Popen[bytes]:
     """`knotlog record` in its own process group (as a shell job would be)."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "knotlog", "record", "--out", str(out), *args],
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-    )
+    return start_knotlog("record", "--out", str(out), *args, text=False, stdout=subprocess.DEVNULL)
 
 
 def wait_for(

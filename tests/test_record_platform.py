@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import REPO
+from knotlog_runner import REPO, run_knotlog
 from mcap.reader import make_reader
 
 from knotlog.recorder.log.dataset import difference
@@ -21,15 +21,7 @@ TINY = ("--episodes", "1", "--max-steps", "1", "--seed", "0")
 
 
 def record(out: Path, *args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "knotlog", "record", "--out", str(out), *args],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        env=env,
-        timeout=300,
-        check=False,
-    )
+    return run_knotlog("record", "--out", str(out), *args, env=env)
 
 
 def recorded_platform(path: Path) -> dict[str, object]:

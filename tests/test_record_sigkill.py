@@ -11,7 +11,8 @@ import signal
 import time
 from pathlib import Path
 
-from conftest import SMALL_RECORDING, run_knotlog
+from conftest import SMALL_RECORDING
+from knotlog_runner import run_knotlog
 from mcap.reader import make_reader
 from test_record_cli import episode_names, flushed_steps, start_recording, wait_for
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import pyarrow as pa
 import pytest
 import rerun as rr
-from index_support import knotlog
+from knotlog_runner import knotlog, run_knotlog
 from mcap.reader import NonSeekingReader, make_reader
 from rerun.chunk import RrdReader
 
@@ -24,7 +24,6 @@ from knotlog.analysis.review import episode, grippers, recording
 from knotlog.analysis.review.texts import Prediction
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
-REPO = Path(__file__).resolve().parents[1]
 RERUN = Path(sys.executable).with_name("rerun")
 EPISODE_ENTITIES = {
     "/log",
@@ -109,13 +108,7 @@ def episode_file(recorded_one_worker: Path, tmp_path_factory: pytest.TempPathFac
 @pytest.fixture(scope="module")
 def saved(episode_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     rrd = tmp_path_factory.mktemp("saved") / "episode.rrd"
-    done = subprocess.run(
-        [sys.executable, "-m", "knotlog", "review", str(episode_file), "--save", str(rrd)],
-        capture_output=True,
-        text=True,
-        cwd=REPO,
-        check=False,
-    )
+    done = run_knotlog("review", str(episode_file), "--save", str(rrd))
     assert done.returncode == 0, done.stderr
     assert done.stdout.startswith(f"wrote {rrd}") and not done.stderr
     return rrd

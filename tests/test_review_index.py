@@ -9,7 +9,8 @@ from pathlib import Path
 
 import duckdb
 import pytest
-from index_support import copy_episodes, knotlog
+from index_support import copy_episodes
+from knotlog_runner import knotlog
 from test_review_episode import read_rrd, verify
 
 from knotlog.cli import main

@@ -19,9 +19,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from index_support import knotlog
-
-REPO = Path(__file__).resolve().parents[1]
+from knotlog_runner import knotlog, start_knotlog
 
 
 @pytest.fixture(scope="module")
@@ -67,15 +65,7 @@ def serve(episode_file: Path) -> Iterator[Callable[..., Serving]]:
     def start(*options: str) -> Serving:
         grpc_port, web_port = _free_port(), _free_port()
         ports = ("--grpc-port", str(grpc_port), "--web-port", str(web_port))
-        command = [sys.executable, "-m", "knotlog", "review", str(episode_file), "--serve"]
-        process = subprocess.Popen(
-            [*command, *ports, *options],
-            cwd=REPO,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
+        process = start_knotlog("review", str(episode_file), "--serve", *ports, *options)
         started.append(process)
         lines: queue.Queue[str] = queue.Queue()
         stdout = process.stdout

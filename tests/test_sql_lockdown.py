@@ -8,7 +8,8 @@ import hashlib
 from pathlib import Path
 
 import pytest
-from index_support import copy_episodes, knotlog, rows, snapshot
+from index_support import copy_episodes, rows, snapshot
+from knotlog_runner import knotlog
 
 from knotlog.cli import main
 

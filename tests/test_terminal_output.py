@@ -6,13 +6,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from conftest import REPO
-from index_support import copy_episodes, knotlog
+from index_support import copy_episodes
+from knotlog_runner import knotlog, run_knotlog
 from mcap.writer import Writer
 
 from knotlog.core.terminal import one_line, printable
@@ -113,14 +111,6 @@ def test_a_failed_write_to_standard_output_is_one_line_and_exit_1(
     assert knotlog(capsys, "index", str(tmp_path / "logs")).code == 0
     db = str(tmp_path / "logs" / "index.duckdb")
     with open("/dev/full", "w") as full:
-        done = subprocess.run(
-            [sys.executable, "-m", "knotlog", "query", "FROM steps", "--db", db],
-            stdout=full,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=REPO,
-            timeout=120,
-            check=False,
-        )
+        done = run_knotlog("query", "FROM steps", "--db", db, stdout=full, timeout=120)
     assert done.returncode == 1
     assert done.stderr == "knotlog: cannot write the output: No space left on device\n"
