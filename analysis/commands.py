@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.evaluate.settings import (
     MAX_PERMUTATIONS,
     MAX_REPEATS,
@@ -122,26 +123,28 @@ def run_query(args: argparse.Namespace) -> int:
     return 0
 
 
-KIND_NAMES = ("tsc", "vfh", "traj", "tsc_max")
-
-
 def _kinds(text: str) -> list[str]:
+    known = feature_kinds.names()
     kinds = [k.strip() for k in text.split(",") if k.strip()]
-    unknown = [k for k in kinds if k not in KIND_NAMES]
+    unknown = [k for k in kinds if k not in known]
     if unknown or not kinds:
         raise argparse.ArgumentTypeError(
-            f"unknown feature kind {', '.join(unknown) or '(none)'}; choose from "
-            + ",".join(KIND_NAMES)
+            f"unknown feature kind {', '.join(unknown) or '(none)'}; choose from " + ",".join(known)
         )
     return list(dict.fromkeys(kinds))
+
+
+def _kinds_help() -> str:
+    return f"comma-separated feature sets: {', '.join(feature_kinds.names())} (default: all)"
 
 
 def _param(text: str) -> tuple[str, str, Any]:
     name, sep, value = text.partition("=")
     kind, dot, param = name.partition(".")
-    if not sep or not dot or kind not in KIND_NAMES or not param:
+    known = feature_kinds.names()
+    if not sep or not dot or kind not in known or not param:
         raise argparse.ArgumentTypeError(
-            f"expected KIND.NAME=VALUE (KIND one of {', '.join(KIND_NAMES)}): {text!r}"
+            f"expected KIND.NAME=VALUE (KIND one of {', '.join(known)}): {text!r}"
         )
     try:
         parsed = json.loads(value)
@@ -155,9 +158,9 @@ def add_features_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--kind",
         type=_kinds,
-        default=list(KIND_NAMES),
+        default=list(feature_kinds.names()),
         metavar="KINDS",
-        help="comma-separated feature sets: tsc, vfh, traj, tsc_max (default: all four)",
+        help=_kinds_help(),
     )
     parser.add_argument(
         "--param",
@@ -188,9 +191,9 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--features",
         type=_kinds,  # every features kind is a feature set
-        default=list(KIND_NAMES),
+        default=list(feature_kinds.names()),
         metavar="SETS",
-        help="comma-separated feature sets: tsc, vfh, traj, tsc_max (default: all four)",
+        help=_kinds_help(),
     )
     parser.add_argument(
         "--protocol",

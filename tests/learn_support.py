@@ -9,6 +9,7 @@ from typing import Any
 import duckdb
 import numpy as np
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.features import store
 from knotlog.analysis.model import modelfile
 from knotlog.analysis.model.train import Trained, train
@@ -63,12 +64,12 @@ def add_features(
     """Features of `kind` for the steps of `synthetic_index`, labelled `y`: class centres
     plus `noise`; the first half of the columns in another unit. X back."""
     rng = np.random.default_rng([seed, len(kind)])
-    estimator = store.make_estimators([kind])[kind]
+    estimator = feature_kinds.make_estimators([kind])[kind]
     n_features = int(estimator.n_features_out_)
     centres = rng.normal(size=(len(classes), n_features))
     X = centres[[classes.index(c) for c in y]] + noise * rng.normal(size=(len(y), n_features))
     X[:, : n_features // 2] *= 40.0  # blocks of different units
-    params = (store.params_hash(kind, estimator), store.params_json(estimator))
+    params = (feature_kinds.estimator_hash(kind, estimator), feature_kinds.params_json(estimator))
     con = duckdb.connect(str(db))
     con.executemany(
         "INSERT INTO features VALUES (?, ?, ?, ?, ?, ?, ?, ?)",

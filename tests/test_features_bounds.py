@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from knotlog_runner import MEMORY_CAP, run_knotlog
 
+from knotlog.analysis.feature_kinds import KINDS
 from knotlog.analysis.features import TrajectoryShapeContext, VFHBaseline, transformers
 from knotlog.analysis.features.base import StepFeatures
 from knotlog.analysis.features.constraints import MAX_STEP_BYTES
-from knotlog.analysis.features.store import KINDS
 from knotlog.analysis.features.synthetic import synthetic_step
 
 SAMPLE = synthetic_step(0, n_points=300)
@@ -26,7 +26,7 @@ SAMPLE = synthetic_step(0, n_points=300)
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
 def test_every_parameter_of_every_transformer_has_a_range(kind: str) -> None:
-    estimator = KINDS[kind]()
+    estimator = KINDS[kind].new()
     assert set(estimator._parameter_ranges) == set(estimator.get_params(deep=False))
     estimator.fit([SAMPLE])  # the defaults are within them
 
@@ -56,7 +56,7 @@ def test_every_parameter_of_every_transformer_has_a_range(kind: str) -> None:
 def test_a_parameter_outside_its_range_is_refused_at_fit_in_one_line(
     kind: str, params: dict[str, Any], message: str
 ) -> None:
-    estimator = KINDS[kind](**params)  # scikit-learn's way: __init__ only stores
+    estimator = KINDS[kind].new(**params)  # scikit-learn's way: __init__ only stores
     with pytest.raises(ValueError) as error:
         estimator.fit([SAMPLE])
     assert message in str(error.value) and "\n" not in str(error.value)
@@ -133,7 +133,7 @@ def test_pooling_every_pose_of_a_fine_layout_stays_within_the_working_memory() -
 
 
 def test_vfh_and_the_trajectory_part_count_their_values_without_a_layout() -> None:
-    for estimator in (VFHBaseline(n_deltas=7), KINDS["traj"](n_deltas=3, grippers=("left",))):
+    for estimator in (VFHBaseline(n_deltas=7), KINDS["traj"].new(n_deltas=3, grippers=("left",))):
         assert isinstance(estimator, StepFeatures)
         estimator.fit([SAMPLE])
         assert (

@@ -19,6 +19,7 @@ import pytest
 from index_support import copy_episodes
 from knotlog_runner import knotlog
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.model import (
     ModelFileError,
     Prediction,
@@ -27,7 +28,6 @@ from knotlog.analysis.model import (
     predict_episode_file,
 )
 from knotlog.analysis.model.episode import episode_features, read_episode, transformer
-from knotlog.analysis.model.modelfile import features_params_hash
 from knotlog.cli import main
 
 TSC_T = 2  # a small shape context keeps the features fast
@@ -166,7 +166,11 @@ def test_a_model_whose_parameters_this_knotlog_cannot_use_is_one_line(
     model = modelfile.load(model_path)
     params = {**model.params, "T": 0}
     odd = modelfile.Model(
-        **{**model.__dict__, "params": params, "params_hash": features_params_hash("tsc", params)}
+        **{
+            **model.__dict__,
+            "params": params,
+            "params_hash": feature_kinds.params_hash("tsc", params),
+        }
     )
     path = tmp_path / "odd.knotlog-model"
     with pytest.raises(ModelFileError, match="tsc parameters: T must be an integer in"):

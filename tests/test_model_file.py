@@ -19,7 +19,7 @@ import pytest
 from knotlog_runner import knotlog
 from learn_support import CLASSES, synthetic_index, trained_model
 
-from knotlog.analysis.features import store
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.learn.dataset import blocks_of
 from knotlog.analysis.model import ModelFileError, modelfile, ovo
 from knotlog.analysis.model.modelfile import Model
@@ -99,7 +99,7 @@ def test_the_model_file_records_how_it_was_made(trained: tuple[Path, Trained, Pa
     header = modelfile.load(path).header()
     assert header["format"] == "knotlog-model" and header["format_version"] == 1
     assert header["kind"] == "vfh" and header["n_features"] == 370
-    assert header["params_hash"] == modelfile.features_params_hash("vfh", header["params"])
+    assert header["params_hash"] == feature_kinds.params_hash("vfh", header["params"])
     assert header["classes"] == list(CLASSES)
     assert [(b["start"], b["stop"]) for b in header["blocks"]] == [(0, 308), (308, 370)]
     assert header["selection"]["method"] == "cross-validation"
@@ -354,11 +354,11 @@ def test_predict_refuses_features_of_other_parameters_in_one_line(
 ) -> None:
     db = tmp_path / "index.duckdb"
     db.write_bytes(trained[0].read_bytes())
-    estimator = store.make_estimators(["vfh"], {"vfh": {"n_deltas": 5}})["vfh"]
+    estimator = feature_kinds.make_estimators(["vfh"], {"vfh": {"n_deltas": 5}})["vfh"]
     con = duckdb.connect(str(db))
     con.execute(
         "UPDATE features SET params_hash = ?, params = ?",
-        [store.params_hash("vfh", estimator), store.params_json(estimator)],
+        [feature_kinds.estimator_hash("vfh", estimator), feature_kinds.params_json(estimator)],
     )
     con.close()
     run = knotlog(capsys, "predict", str(trained[2]), "--db", str(db))

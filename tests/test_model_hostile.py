@@ -25,9 +25,9 @@ from disk_support import tmpfs
 from knotlog_runner import MEMORY_CAP, knotlog, run_knotlog
 from learn_support import trained_model
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.features import TrajectoryShapeContext
 from knotlog.analysis.model import ModelFileError, modelfile
-from knotlog.analysis.model.modelfile import features_params_hash
 from knotlog.analysis.model.train import Trained
 from knotlog.cli import build_parser
 from knotlog.core.errors import KnotlogError
@@ -212,7 +212,9 @@ def huge_parameters(
     recomputed so that the hash check passes."""
     model = modelfile.load(trained[2])
     params = {**TrajectoryShapeContext().get_params(), "T": 10**9, "grippers": ["left", "right"]}
-    odd = replace(model, kind="tsc", params=params, params_hash=features_params_hash("tsc", params))
+    odd = replace(
+        model, kind="tsc", params=params, params_hash=feature_kinds.params_hash("tsc", params)
+    )
     path = tmp_path_factory.mktemp("huge-parameters") / "huge-T.knotlog-model"
     path.write_bytes(modelfile.to_bytes(odd))  # `save` would refuse it
     return path

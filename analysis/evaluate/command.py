@@ -7,9 +7,10 @@ import argparse
 import time
 from pathlib import Path
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.evaluate import report, table
 from knotlog.analysis.evaluate.evaluation import evaluate
-from knotlog.analysis.evaluate.settings import FEATURE_TITLES, EvaluationSettings
+from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn import dataset
 
 
@@ -37,7 +38,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         lines.append("Nested cross-validation (error, 95% interval; max category, same folds)")
         for name, r in result.nested.items():
             lines.append(
-                f"  {FEATURE_TITLES.get(name, name):<26} {100 * r.error:5.1f}%  "
+                f"  {feature_kinds.title(name):<26} {100 * r.error:5.1f}%  "
                 f"[{100 * r.ci_low:.1f}, {100 * r.ci_high:.1f}]  "
                 f"shuffled labels {100 * result.permutation[name].error:.1f}%  "
                 f"(max category {100 * r.max_category:.1f}%)"

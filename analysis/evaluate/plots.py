@@ -11,9 +11,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.evaluate.curves import Curve
 from knotlog.analysis.evaluate.nested import NestedResult
-from knotlog.analysis.evaluate.settings import FEATURE_TITLES
 from knotlog.core import output_files
 
 PNG_METADATA = {"Software": None}  # no version stamp: same numbers give the same bytes
@@ -43,7 +43,7 @@ def confusion(result: NestedResult, path: Path) -> None:
     axes.set_yticks(range(n), result.classes)
     axes.set_xlabel("predicted")
     axes.set_ylabel("true label")
-    axes.set_title(f"{FEATURE_TITLES.get(result.feature_set, result.feature_set)} (nested CV)")
+    axes.set_title(f"{feature_kinds.title(result.feature_set)} (nested CV)")
     _save(figure, path)
 
 
@@ -52,7 +52,7 @@ def curves(
 ) -> None:
     figure, axes = plt.subplots(figsize=(6.4, 4.2))
     for curve in lines:
-        name = FEATURE_TITLES.get(curve.feature_set, curve.feature_set)
+        name = feature_kinds.title(curve.feature_set)
         label = name if curve.method == "supervised" else f"{name}, {curve.method}"
         style = {"supervised": "-", "self_training": "--", "label_spreading": ":"}[curve.method]
         error = 100 * np.asarray(curve.error)

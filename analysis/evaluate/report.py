@@ -9,9 +9,10 @@ from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.evaluate import plots
 from knotlog.analysis.evaluate.evaluation import Evaluation
-from knotlog.analysis.evaluate.settings import FEATURE_TITLES, PAPER_TABLE_1
+from knotlog.analysis.evaluate.settings import PAPER_TABLE_1
 from knotlog.core import output_files
 
 PACKAGES = ("knotlog", "scikit-learn", "numpy", "scipy")
@@ -64,7 +65,7 @@ def table_1(result: Evaluation, *, with_paper: bool) -> list[str]:
     paper's for reference."""
     order: list[str] = [n for n in ("vfh", "tsc") if n in result.settings.feature_sets]
     order += [n for n in result.settings.feature_sets if n not in order]
-    head = ["Trial", "Max Category", *(FEATURE_TITLES.get(n, n) for n in order)]
+    head = ["Trial", "Max Category", *(feature_kinds.title(n) for n in order)]
     if with_paper:
         head += ["paper: Max Category", "paper: VFH", "paper: TSC"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]

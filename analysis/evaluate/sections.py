@@ -4,15 +4,11 @@ from __future__ import annotations
 
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.evaluate.method import method_lines
-from knotlog.analysis.evaluate.settings import FEATURE_TITLES
+from knotlog.analysis.feature_kinds import title as _title
 
 
 def _pct(fraction: float) -> str:
     return f"{100 * fraction:.1f}%"
-
-
-def _title(name: str) -> str:
-    return FEATURE_TITLES.get(name, name)
 
 
 def body(result: Evaluation, figures: dict[str, str], table_1: list[str]) -> list[str]:

@@ -3,16 +3,11 @@ Every field goes into the report and the `evaluations` table, so a run can be re
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
-FEATURE_SETS = ("tsc", "vfh", "traj", "tsc_max")
-FEATURE_TITLES = {
-    "tsc": "Trajectory Shape Context",
-    "vfh": "VFH",
-    "traj": "Trajectory only",
-    "tsc_max": "TSC, max-pooled",
-}
+from knotlog.analysis import feature_kinds
+
 PROTOCOLS = ("paper", "nested", "all")
 
 # Section 3 of the paper.
@@ -41,7 +36,7 @@ MAX_WORKERS = 256  # processes; results do not depend on them
 
 @dataclass(frozen=True)
 class EvaluationSettings:
-    feature_sets: tuple[str, ...] = FEATURE_SETS
+    feature_sets: tuple[str, ...] = field(default_factory=feature_kinds.names)  # every kind
     protocol: str = "all"
     seed: int = 0
     workers: int = 1

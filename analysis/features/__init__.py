@@ -9,7 +9,6 @@ from knotlog.analysis.features.shape_context import (
     shape_contexts,
 )
 from knotlog.analysis.features.transformers import (
-    PooledTrajectoryShapeContext,
     TrajectoryOnly,
     TrajectoryShapeContext,
     VFHBaseline,
@@ -18,7 +17,6 @@ from knotlog.analysis.features.vfh import N_VFH, vfh
 
 __all__ = [
     "N_VFH",
-    "PooledTrajectoryShapeContext",
     "ShapeContextBins",
     "StepSample",
     "Trajectory",

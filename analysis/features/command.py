@@ -15,6 +15,7 @@ from knotlog.core.progress import CountProgress
 def run_features(args: argparse.Namespace) -> int:
     import duckdb
 
+    from knotlog.analysis import feature_kinds
     from knotlog.analysis.features import store
     from knotlog.analysis.index import database
 
@@ -24,8 +25,11 @@ def run_features(args: argparse.Namespace) -> int:
         if kind not in kinds:
             raise KnotlogError(f"--param {kind}.{name}: {kind} is not among --kind")
         overrides.setdefault(kind, {})[name] = value
-    estimators = store.make_estimators(kinds, overrides)
-    params = {k: (store.params_hash(k, e), store.params_json(e)) for k, e in estimators.items()}
+    estimators = feature_kinds.make_estimators(kinds, overrides)
+    params = {
+        k: (feature_kinds.estimator_hash(k, e), feature_kinds.params_json(e))
+        for k, e in estimators.items()
+    }
     db_path: Path = args.db
     con = store.open_index(db_path)
     try:

@@ -4,14 +4,14 @@ table when it holds the episode's, else from the episode's MCAP file), and compu
 what is missing.
 
 A row is one step's vector of one kind, keyed by (episode_id, step, kind) and stamped
-with the parameter hash (sha256 of the kind and the transformer's `get_params()` as
-JSON) and the episode file's content hash: a row is recomputed only when either changed.
+with the parameter hash (`knotlog.analysis.feature_kinds.params_hash`: sha256 of the kind
+and the transformer's `get_params()` as JSON) and the episode file's content hash: a row
+is recomputed only when either changed.
 Every step is computed on its own, so vectors do not depend on the number of workers.
 """
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import json
 import os
@@ -28,21 +28,9 @@ from numpy.typing import NDArray
 
 from knotlog.analysis.features.base import StepFeatures
 from knotlog.analysis.features.samples import StepSample, Trajectory
-from knotlog.analysis.features.transformers import (
-    PooledTrajectoryShapeContext,
-    TrajectoryOnly,
-    TrajectoryShapeContext,
-    VFHBaseline,
-)
 from knotlog.analysis.index import database, keys
 from knotlog.core.errors import KnotlogError
 
-KINDS: dict[str, type[StepFeatures]] = {
-    "tsc": TrajectoryShapeContext,
-    "vfh": VFHBaseline,
-    "traj": TrajectoryOnly,
-    "tsc_max": PooledTrajectoryShapeContext,
-}
 GRIPPERS = ("left", "right")
 SCENE_TOPIC = "/camera/points"
 
@@ -67,43 +55,6 @@ FEATURES_DDL = (
 
 def _one_line(error: BaseException) -> str:
     return " ".join(str(error).split())
-
-
-def params_json(estimator: StepFeatures) -> str:
-    return json.dumps(estimator.get_params(deep=False), sort_keys=True, separators=(",", ":"))
-
-
-def params_hash(kind: str, estimator: StepFeatures) -> str:
-    text = json.dumps({"kind": kind, "params": json.loads(params_json(estimator))}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def make_estimator(kind: str, params: Mapping[str, Any]) -> StepFeatures:
-    """A transformer of `kind` with `params` (as `get_params()` JSON gives them), its
-    parameters checked (`StepFeatures.check_params`) but not fitted; a one-line
-    `ValueError` naming what is wrong."""
-    estimator = KINDS[kind]()
-    given = dict(params)
-    if isinstance(given.get("grippers"), list):  # JSON has no tuples
-        given["grippers"] = tuple(given["grippers"])
-    estimator.set_params(**given)  # a ValueError for a name the transformer has not
-    estimator.check_params()
-    return estimator
-
-
-def make_estimators(
-    kinds: Sequence[str], overrides: Mapping[str, Mapping[str, Any]] | None = None
-) -> dict[str, StepFeatures]:
-    """A fitted transformer per kind, with `overrides[kind]` as its parameters."""
-    out: dict[str, StepFeatures] = {}
-    for kind in kinds:
-        try:
-            estimator = make_estimator(kind, (overrides or {}).get(kind, {}))
-            estimator.fit([])
-        except ValueError as e:
-            raise KnotlogError(f"invalid {kind} parameters: {_one_line(e)}") from e
-        out[kind] = estimator
-    return out
 
 
 # -- the database -------------------------------------------------------------------------

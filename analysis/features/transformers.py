@@ -1,9 +1,12 @@
-"""The three feature sets as scikit-learn transformers over `StepSample`s.
+"""The feature sets as scikit-learn transformers over `StepSample`s.
 
-- `TrajectoryShapeContext`: the paper's trajectory shape context (section 2.1).
+- `TrajectoryShapeContext`: the paper's trajectory shape context (section 2.1); with
+  `pooling="max"`, TSC max-pooled over segments (the `tsc_max` ablation).
 - `VFHBaseline`: VFH of the scene plus the trajectory part (section 2.2).
 - `TrajectoryOnly`: the trajectory part alone (ablation).
-- `PooledTrajectoryShapeContext`: TSC max-pooled over segments (ablation).
+
+The feature kinds of the index, the CLI and model files are these classes with parameters,
+in one registry (`knotlog.analysis.feature_kinds`).
 
 Layout, for `grippers=('left', 'right')`: every left block, then every right block. A
 gripper the step has no samples of contributes zeros.
@@ -133,36 +136,6 @@ class TrajectoryShapeContext(StepFeatures):
         if self.pooling == "mean":
             out /= np.maximum(np.bincount(group, minlength=len(out)), 1)[:, None]
         return out.reshape(-1)
-
-
-class PooledTrajectoryShapeContext(TrajectoryShapeContext):
-    """The pooling ablation: `TrajectoryShapeContext` with `pooling="max"` by default, so
-    the index can hold it next to the paper's features as its own kind, `tsc_max`."""
-
-    def __init__(
-        self,
-        *,
-        T: int = 10,
-        r_min: float = 0.01,
-        r_max: float = 1.0,
-        n_radial: int = 15,
-        n_elevation: int = 11,
-        n_azimuth: int = 12,
-        density_radius: float = 0.02,
-        pooling: str | None = "max",
-        grippers: tuple[str, ...] = ("left", "right"),
-    ) -> None:
-        super().__init__(
-            T=T,
-            r_min=r_min,
-            r_max=r_max,
-            n_radial=n_radial,
-            n_elevation=n_elevation,
-            n_azimuth=n_azimuth,
-            density_radius=density_radius,
-            pooling=pooling,
-            grippers=grippers,
-        )
 
 
 class TrajectoryOnly(StepFeatures):

@@ -9,13 +9,13 @@ import sys
 import time
 from pathlib import Path
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
 from knotlog.analysis.commands import add_db_argument
 from knotlog.analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
 from knotlog.core.cli import PROG, Command, float_in, int_in, warn
 from knotlog.core.errors import KnotlogError
 
-KINDS = ("tsc", "vfh", "traj", "tsc_max")
 MODEL_SUFFIX = ".knotlog-model"
 
 
@@ -39,7 +39,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     add_db_argument(parser, "the index with features")
     parser.add_argument(
         "--features",
-        choices=KINDS,
+        choices=feature_kinds.names(),
         default="tsc",
         help="the feature set the model classifies (default: tsc)",
     )

@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.features.base import StepFeatures
 from knotlog.analysis.features.samples import StepSample
 from knotlog.analysis.features.store import EpisodeTask, step_sample
 from knotlog.analysis.model.errors import ModelMismatchError
-from knotlog.analysis.model.modelfile import Model, features_params_hash
+from knotlog.analysis.model.modelfile import Model
 from knotlog.core.errors import KnotlogError
 
 _ALL = "_all"  # the one "kind" the plan is asked for: every step
@@ -109,17 +110,17 @@ def transformer(model: Model) -> StepFeatures:
     """The model's feature transformer, fitted, with the model's parameters; a
     `ModelMismatchError` when this knotlog's transformer does not give the model's
     parameter hash or vector length."""
-    from knotlog.analysis.features import store
-
     try:
-        estimator = store.make_estimators([model.kind], {model.kind: model.params})[model.kind]
+        estimator = feature_kinds.make_estimators([model.kind], {model.kind: model.params})[
+            model.kind
+        ]
     except (KnotlogError, TypeError) as e:
         raise ModelMismatchError(
             f"the model's {model.kind} parameters do not fit this knotlog's transformer: "
             f"{' '.join(str(e).split())}"
         ) from e
-    got = store.params_hash(model.kind, estimator)
-    if got != model.params_hash or got != features_params_hash(model.kind, model.params):
+    got = feature_kinds.estimator_hash(model.kind, estimator)
+    if got != model.params_hash or got != feature_kinds.params_hash(model.kind, model.params):
         raise ModelMismatchError(
             f"the model's {model.kind} parameters give hash {got[:12]} with this knotlog, "
             f"not the model's {model.params_hash[:12]}"

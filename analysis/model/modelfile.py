@@ -45,6 +45,7 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.model.archive import (
     MAX_MODEL_BYTES,
     check_directory,
@@ -59,7 +60,6 @@ FORMAT_VERSION = 1
 SUFFIX = ".knotlog-model"
 MAX_HEADER_BYTES = 1 << 20
 MAX_VALUES = MAX_MODEL_BYTES // 8  # float64 values a model's arrays may hold in all
-KINDS = ("tsc", "vfh", "traj", "tsc_max")
 MEMBERS = ("header", "scale", "coef", "intercept", "platt")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _HEX64 = re.compile(r"[0-9a-f]{64}")
@@ -114,13 +114,6 @@ class Model:
             "training": self.training,
             "versions": self.versions,
         }
-
-
-def features_params_hash(kind: str, params: dict[str, Any]) -> str:
-    """The features table's parameter hash (`knotlog.analysis.features.store.params_hash`) of a
-    kind and its `get_params()` JSON."""
-    text = json.dumps({"kind": kind, "params": params}, sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # -- writing ------------------------------------------------------------------------------
@@ -316,7 +309,7 @@ def _check_header(header: Any, path: Path | str) -> None:
             "(train the model again with `knotlog train`)",
         )
     kind = _typed(header, "kind", str, path)
-    if kind not in KINDS:
+    if kind not in feature_kinds.KINDS:
         raise _fail(path, f"unknown feature kind {kind!r}")
     _typed(header, "params", dict, path)
     if not _HEX64.fullmatch(_typed(header, "params_hash", str, path)):
@@ -374,10 +367,8 @@ def _model(header: dict[str, Any], arrays: dict[str, NDArray[Any]], path: Path |
 def _check_params(kind: str, params: dict[str, Any], path: Path | str) -> None:
     """The transformer parameters within their ranges and memory limit, before any
     transformer is built from them (which `knotlog.analysis.model.episode.transformer` does)."""
-    from knotlog.analysis.features.store import make_estimator  # the feature code: heavy
-
     try:
-        make_estimator(kind, params)
+        feature_kinds.make_estimator(kind, params)  # imports the feature code: heavy
     except (ValueError, TypeError) as e:
         raise _fail(path, f"{kind} parameters: {' '.join(str(e).split())}") from e
 
@@ -395,9 +386,9 @@ def validate(model: Model, path: Path | str = "<model>") -> None:
     for name, (got, want) in shapes.items():
         if got != want:
             raise _fail(path, f"{name} has shape {got}, expected {want}")
-    if model.kind not in KINDS:
+    if model.kind not in feature_kinds.KINDS:
         raise _fail(path, f"unknown feature kind {model.kind!r}")
-    if features_params_hash(model.kind, model.params) != model.params_hash:
+    if feature_kinds.params_hash(model.kind, model.params) != model.params_hash:
         raise _fail(path, "params_hash does not match the params")
     _check_params(model.kind, model.params, path)
     ranges = sorted((b.start, b.stop) for b in model.blocks)

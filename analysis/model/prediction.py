@@ -55,9 +55,9 @@ def _labels(model: Model, X: NDArray[np.float64]) -> tuple[list[str], list[float
 
 def param_flags(kind: str, params: dict[str, Any]) -> str:
     """The `knotlog features` options that give a transformer these parameters."""
-    from knotlog.analysis.features import store
+    from knotlog.analysis import feature_kinds
 
-    defaults = json.loads(store.params_json(store.make_estimators([kind])[kind]))
+    defaults = json.loads(feature_kinds.params_json(feature_kinds.make_estimators([kind])[kind]))
     flags = [
         f"--param {kind}.{name}={json.dumps(value, separators=(',', ':'))}"
         for name, value in sorted(params.items())
