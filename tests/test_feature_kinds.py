@@ -26,6 +26,7 @@ from knotlog.analysis.features.synthetic import synthetic_step
 from knotlog.analysis.features.transformers import TrajectoryShapeContext
 from knotlog.analysis.model import ModelFileError, modelfile
 from knotlog.analysis.model.train import train
+from knotlog.core.errors import KnotlogError
 
 # Each kind's default parameters and their hash, as the code before the registry wrote
 # them into the features table and model files: what lets those still load and match.
@@ -76,14 +77,14 @@ class PointCount(StepFeatures):
 def scratch_kind(monkeypatch: pytest.MonkeyPatch) -> Iterator[str]:
     """`count` registered, with `scale=2` as what makes the kind."""
     kind = FeatureKind(
-        name="count", title="Point count", estimator=f"{__name__}:PointCount", params={"scale": 2}
+        name="scratch", title="Point count", estimator=f"{__name__}:PointCount", params={"scale": 2}
     )
-    monkeypatch.setitem(KINDS, "count", kind)
-    yield "count"
+    monkeypatch.setitem(KINDS, "scratch", kind)
+    yield "scratch"
 
 
-def test_the_registry_holds_the_four_kinds_in_the_order_the_cli_lists_them() -> None:
-    assert feature_kinds.names() == ("tsc", "vfh", "traj", "tsc_max")
+def test_the_four_kinds_come_first_in_the_order_reports_and_the_cli_have_listed_them() -> None:
+    assert feature_kinds.names()[: len(STORED)] == tuple(STORED)
 
 
 @pytest.mark.parametrize("kind", sorted(STORED))
@@ -116,42 +117,44 @@ def test_a_kind_added_to_the_registry_is_a_choice_of_features_train_and_evaluate
     scratch_kind: str,
 ) -> None:
     parser = cli.build_parser()
-    features = parser.parse_args(["features", "--kind", "count", "--param", "count.scale=3"])
-    assert features.kind == ["count"] and features.param == [("count", "scale", 3)]
-    assert parser.parse_args(["features"]).kind == [*STORED, "count"]
-    assert parser.parse_args(["train", "--features", "count"]).features == "count"
-    assert parser.parse_args(["evaluate"]).features == [*STORED, "count"]
+    every = [*STORED, *(k for k in feature_kinds.names() if k not in STORED)]
+    assert every[-1] == scratch_kind
+    features = parser.parse_args(["features", "--kind", scratch_kind, "--param", "scratch.scale=3"])
+    assert features.kind == [scratch_kind] and features.param == [(scratch_kind, "scale", 3)]
+    assert parser.parse_args(["features"]).kind == every
+    assert parser.parse_args(["train", "--features", scratch_kind]).features == scratch_kind
+    assert parser.parse_args(["evaluate"]).features == every
     (sub,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     for command in ("features", "evaluate"):
         usage = " ".join(sub.choices[command].format_help().split())
-        assert "feature sets: tsc, vfh, traj, tsc_max, count (default: all)" in usage
+        assert f"feature sets: {', '.join(every)} (default: all)" in usage
 
 
 def test_a_kind_added_to_the_registry_is_an_evaluation_feature_set_with_its_title(
     scratch_kind: str,
 ) -> None:
-    assert EvaluationSettings().feature_sets == (*STORED, "count")
-    assert feature_kinds.title("count") == "Point count"
+    assert EvaluationSettings().feature_sets[-1] == scratch_kind
+    assert feature_kinds.title(scratch_kind) == "Point count"
 
 
 def test_a_kind_added_to_the_registry_computes_with_its_parameters(scratch_kind: str) -> None:
     sample = synthetic_step(0, n_points=300)
-    estimator = feature_kinds.make_estimators(["count"])["count"]
+    estimator = feature_kinds.make_estimators([scratch_kind])[scratch_kind]
     assert estimator.transform([sample]).tolist() == [[2.0 * len(sample.points_in_world)]]
-    with pytest.raises(Exception, match=r"invalid count parameters: scale must be"):
-        feature_kinds.make_estimators(["count"], {"count": {"scale": 0}})
+    with pytest.raises(KnotlogError, match=r"^invalid scratch parameters: scale must be"):
+        feature_kinds.make_estimators([scratch_kind], {scratch_kind: {"scale": 0}})
 
 
 def test_a_kind_added_to_the_registry_is_a_kind_model_files_hold(
     scratch_kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     db = tmp_path / "index.duckdb"
-    synthetic_index(db, "count")
-    model = train(db, "count").model
-    assert model.params == {"scale": 2} and model.blocks[0].name == "count"
-    path = tmp_path / "count.knotlog-model"
+    synthetic_index(db, scratch_kind)
+    model = train(db, scratch_kind).model
+    assert model.params == {"scale": 2} and model.blocks[0].name == scratch_kind
+    path = tmp_path / "scratch.knotlog-model"
     modelfile.save(model, path)
-    assert modelfile.load(path).kind == "count"
-    monkeypatch.delitem(KINDS, "count")
-    with pytest.raises(ModelFileError, match="unknown feature kind 'count'"):
+    assert modelfile.load(path).kind == scratch_kind
+    monkeypatch.delitem(KINDS, scratch_kind)
+    with pytest.raises(ModelFileError, match="unknown feature kind 'scratch'"):
         modelfile.load(path)
