@@ -72,3 +72,16 @@ def test_the_readme_lists_every_command_once() -> None:
     readme = (REPO / "README.md").read_text()
     listed = re.findall(r"^\| `knotlog (\w+)", readme, flags=re.M)
     assert listed == list(commands())
+
+
+def test_the_feature_set_options_name_every_registered_kind() -> None:
+    """docs/cli.md's rows for `features --kind` and `evaluate --features` list the kinds by
+    hand: a kind added to the registry must be added there too."""
+    from knotlog.analysis import feature_kinds
+
+    text = (REPO / "docs" / "cli.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith(("| `--kind", "| `--features S"))]
+    assert len(rows) == 2
+    for row in rows:
+        listed = re.findall(r"`(\w+)`", row.split("|")[3])
+        assert listed == list(feature_kinds.names()), row
