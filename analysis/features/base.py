@@ -50,6 +50,12 @@ class StepFeatures(TransformerMixin, BaseEstimator):  # type: ignore[misc]
         self._validate_params_()
         check_memory(self._n_values(), {name: params[name] for name in self._sizing})
 
+    def unit_blocks(self, kind: str, n_features: int) -> list[tuple[str, int, int]]:
+        """The column ranges `(name, start, stop)` of this kind's `n_features` columns that
+        share a unit; the SVM's scaling gives each one factor. One block, named after the
+        kind, unless the transformer's layout says otherwise."""
+        return [(kind, 0, n_features)]
+
     def fit(self, X: Sequence[StepSample], y: Any = None) -> StepFeatures:
         as_samples(X)
         self.check_params()

@@ -96,6 +96,12 @@ class TrajectoryShapeContext(StepFeatures):
     def _n_values(self) -> int:
         return len(self.grippers_) * self.T * self.bins_.n_bins
 
+    def unit_blocks(self, kind: str, n_features: int) -> list[tuple[str, int, int]]:
+        """One histogram block per gripper (the layout: every left block, then right)."""
+        grippers = tuple(self.grippers)
+        size = n_features // max(len(grippers), 1)
+        return [(f"tsc_{g}", i * size, (i + 1) * size) for i, g in enumerate(grippers)]
+
     def _feature_names(self) -> list[str]:
         cells = [
             f"r{r}_e{e}_a{a}"
@@ -203,6 +209,10 @@ class VFHBaseline(TrajectoryOnly):
         parts = [("f1", N_BINS_F), ("f2", N_BINS_F), ("f3", N_BINS_F), ("f4", N_BINS_F)]
         vfh_names = [f"vfh_{p}_{i}" for p, n in [*parts, ("vp", N_BINS_VP)] for i in range(n)]
         return vfh_names + super()._feature_names()
+
+    def unit_blocks(self, kind: str, n_features: int) -> list[tuple[str, int, int]]:
+        """The VFH histogram, then the trajectory part (metres)."""
+        return [("vfh", 0, N_VFH), ("traj", N_VFH, n_features)]
 
     def _transform_one(self, sample: StepSample) -> NDArray[np.float64]:
         points = sample.points_in_world

@@ -20,8 +20,10 @@ import duckdb
 import numpy as np
 from numpy.typing import NDArray
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.index import database
 from knotlog.analysis.learn.errors import DatasetError
+from knotlog.core.terminal import flattened
 
 
 @dataclass(frozen=True)
@@ -69,18 +71,17 @@ class Dataset:
 
 
 def blocks_of(kind: str, n_features: int, params: dict[str, Any]) -> tuple[Block, ...]:
-    """The unit blocks of a feature set, from its transformer's layout (see
-    `knotlog.analysis.features.transformers`): TSC is one histogram block per gripper; the
-    trajectory part is one block (metres); the VFH baseline is the VFH then trajectory."""
-    if kind.startswith("tsc"):
-        grippers = params.get("grippers", ["left", "right"])
-        size = n_features // max(len(grippers), 1)
-        return tuple(Block(f"tsc_{g}", i * size, (i + 1) * size) for i, g in enumerate(grippers))
-    if kind == "vfh":
-        from knotlog.analysis.features.vfh import N_VFH
-
-        return (Block("vfh", 0, N_VFH), Block("traj", N_VFH, n_features))
-    return (Block(kind, 0, n_features),)
+    """The unit blocks of a feature set, as its transformer's layout gives them
+    (`StepFeatures.unit_blocks`: TSC one histogram block per gripper, the VFH baseline
+    the VFH then the trajectory part, any other kind one block)."""
+    try:
+        estimator = feature_kinds.make_estimator(kind, params)
+    except (KeyError, ValueError) as e:
+        raise DatasetError(
+            f"the index's {kind} features have parameters this knotlog cannot use "
+            f"({flattened(e)}); run `knotlog features --kind {kind}` again"
+        ) from e
+    return tuple(Block(*block) for block in estimator.unit_blocks(kind, n_features))
 
 
 def connect_read_only(db_path: Path) -> duckdb.DuckDBPyConnection:
