@@ -299,6 +299,27 @@ def _typed(
 
 
 def _check_header(header: Any, path: Path | str) -> None:
+    """Every header field present, of its type and in range, checked in the header's order
+    (the first one wrong is the one the message names)."""
+    _check_format(header, path)
+    kind = _typed(header, "kind", str, path)
+    if kind not in feature_kinds.KINDS:
+        raise _fail(path, f"unknown feature kind {kind!r}")
+    _typed(header, "params", dict, path)
+    if not _HEX64.fullmatch(_typed(header, "params_hash", str, path)):
+        raise _fail(path, "params_hash is not a SHA-256")
+    _check_size(header, path)
+    _check_blocks(_typed(header, "blocks", list, path), path)
+    C = _typed(header, "C", (int, float), path)
+    if not math.isfinite(C) or C <= 0:
+        raise _fail(path, f"C is {C!r}")
+    for key in ("selection", "calibration", "training", "versions"):
+        _typed(header, key, dict, path)
+    if not all(isinstance(v, str) for v in header["versions"].values()):
+        raise _fail(path, "versions are not all text")
+
+
+def _check_format(header: Any, path: Path | str) -> None:
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ModelFileError(path, "not a knotlog model file (no knotlog-model header)")
     version = header.get("format_version")
@@ -308,12 +329,10 @@ def _check_header(header: Any, path: Path | str) -> None:
             f"model format version {version!r}; this knotlog reads version {FORMAT_VERSION} "
             "(train the model again with `knotlog train`)",
         )
-    kind = _typed(header, "kind", str, path)
-    if kind not in feature_kinds.KINDS:
-        raise _fail(path, f"unknown feature kind {kind!r}")
-    _typed(header, "params", dict, path)
-    if not _HEX64.fullmatch(_typed(header, "params_hash", str, path)):
-        raise _fail(path, "params_hash is not a SHA-256")
+
+
+def _check_size(header: dict[str, Any], path: Path | str) -> None:
+    """The features and classes, and the values they make within MAX_VALUES."""
     d = _typed(header, "n_features", int, path)
     classes = _typed(header, "classes", list, path)
     if not all(isinstance(c, str) for c in classes):
@@ -328,7 +347,9 @@ def _check_header(header: Any, path: Path | str) -> None:
             f"{d} features for {len(classes)} classes make {n_values:,} values, "
             f"more than the {MAX_VALUES:,} a model may hold",
         )
-    blocks = _typed(header, "blocks", list, path)
+
+
+def _check_blocks(blocks: list[Any], path: Path | str) -> None:
     for b in blocks:
         if not isinstance(b, dict) or set(b) != {"name", "start", "stop"}:
             raise _fail(path, "a block is not {name, start, stop}")
@@ -336,13 +357,6 @@ def _check_header(header: Any, path: Path | str) -> None:
             isinstance(b[k], int) and not isinstance(b[k], bool) for k in ("start", "stop")
         ):
             raise _fail(path, "a block's fields have the wrong types")
-    C = _typed(header, "C", (int, float), path)
-    if not math.isfinite(C) or C <= 0:
-        raise _fail(path, f"C is {C!r}")
-    for key in ("selection", "calibration", "training", "versions"):
-        _typed(header, key, dict, path)
-    if not all(isinstance(v, str) for v in header["versions"].values()):
-        raise _fail(path, "versions are not all text")
 
 
 def _model(header: dict[str, Any], arrays: dict[str, NDArray[Any]], path: Path | str) -> Model:
