@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 if TYPE_CHECKING:
     from knotlog.analysis.features.base import StepFeatures
@@ -138,6 +139,6 @@ def make_estimators(
             estimator = make_estimator(kind, (overrides or {}).get(kind, {}))
             estimator.fit([])
         except ValueError as e:
-            raise KnotlogError(f"invalid {kind} parameters: {' '.join(str(e).split())}") from e
+            raise KnotlogError(f"invalid {kind} parameters: {flattened(e)}") from e
         out[kind] = estimator
     return out

@@ -17,7 +17,7 @@ import pyarrow as pa
 
 from knotlog.analysis.index import database, rows, tables, views
 from knotlog.core.errors import KnotlogError
-from knotlog.core.terminal import printable
+from knotlog.core.terminal import flattened, printable
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,7 @@ def open_for_writing(path: Path, *, shown: Path | None = None) -> duckdb.DuckDBP
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise KnotlogError(f"cannot open the index {printable(shown)}: {_one_line(e)}") from e
+        raise KnotlogError(f"cannot open the index {printable(shown)}: {flattened(e)}") from e
     con = database.connect(path, shown=shown)
     try:
         with database.transaction(con):
@@ -81,10 +81,6 @@ def _create_tables(con: duckdb.DuckDBPyConnection) -> None:
         con.execute(table.ddl())
     for statement in views.create_statements():
         con.execute(statement)
-
-
-def _one_line(error: BaseException) -> str:
-    return " ".join(str(error).split())
 
 
 def known_files(con: duckdb.DuckDBPyConnection) -> dict[str, Known]:

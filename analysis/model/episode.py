@@ -24,6 +24,7 @@ from knotlog.analysis.features.store import EpisodeTask, step_sample
 from knotlog.analysis.model.errors import ModelMismatchError
 from knotlog.analysis.model.modelfile import Model
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 _ALL = "_all"  # the one "kind" the plan is asked for: every step
 
@@ -117,7 +118,7 @@ def transformer(model: Model) -> StepFeatures:
     except (KnotlogError, TypeError) as e:
         raise ModelMismatchError(
             f"the model's {model.kind} parameters do not fit this knotlog's transformer: "
-            f"{' '.join(str(e).split())}"
+            f"{flattened(e)}"
         ) from e
     got = feature_kinds.estimator_hash(model.kind, estimator)
     if got != model.params_hash or got != feature_kinds.params_hash(model.kind, model.params):

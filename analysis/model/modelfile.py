@@ -54,6 +54,7 @@ from knotlog.analysis.model.archive import (
 )
 from knotlog.analysis.model.errors import ModelFileError
 from knotlog.core.errors import KnotlogError
+from knotlog.core.terminal import flattened
 
 FORMAT = "knotlog-model"
 FORMAT_VERSION = 1
@@ -224,7 +225,7 @@ def from_bytes(data: bytes, path: Path | str = "<model>") -> Model:
         OverflowError,
         zipfile.LargeZipFile,
     ) as e:
-        why = " ".join(str(e).split()) or type(e).__name__
+        why = flattened(e) or type(e).__name__
         raise ModelFileError(path, f"damaged model file ({why})") from e
     model = _model(header, arrays, path)
     model = replace(model, sha256=hashlib.sha256(data).hexdigest())
@@ -384,7 +385,7 @@ def _check_params(kind: str, params: dict[str, Any], path: Path | str) -> None:
     try:
         feature_kinds.make_estimator(kind, params)  # imports the feature code: heavy
     except (ValueError, TypeError) as e:
-        raise _fail(path, f"{kind} parameters: {' '.join(str(e).split())}") from e
+        raise _fail(path, f"{kind} parameters: {flattened(e)}") from e
 
 
 def validate(model: Model, path: Path | str = "<model>") -> None:
