@@ -8,9 +8,11 @@ from typing import Any
 
 import duckdb
 import numpy as np
+import pyarrow as pa
 
 from knotlog.analysis import feature_kinds
 from knotlog.analysis.features import store
+from knotlog.analysis.index import tables
 from knotlog.analysis.model import modelfile
 from knotlog.analysis.model.train import Trained, train
 
@@ -25,27 +27,40 @@ def synthetic_index(
     rng = np.random.default_rng(seed)
     y = np.array([classes[i % len(classes)] for i in rng.permutation(n_steps)])
     con = duckdb.connect(str(db))
-    con.execute(
-        "CREATE TABLE episodes (episode_id BIGINT, path VARCHAR, seed BIGINT, content_hash VARCHAR)"
-    )
-    con.execute(
-        "CREATE TABLE steps (episode_id BIGINT, step INTEGER, label VARCHAR, attempted VARCHAR)"
-    )
-    con.execute("CREATE TABLE trajectories (episode_id BIGINT, step INTEGER)")
+    for table in (tables.EPISODES, tables.STEPS, tables.TRAJECTORIES):
+        con.execute(table.ddl())
     con.execute(store.FEATURES_DDL)
-    for e in range(n_steps // PER_EPISODE):
-        con.execute(
-            "INSERT INTO episodes VALUES (?, ?, ?, ?)", [e, f"episode-{e}.mcap", e, f"hash{e}"]
-        )
-    con.executemany(
-        "INSERT INTO steps VALUES (?, ?, ?, ?)",
-        [[e, s, str(y[i]), "straighten"] for i, (e, s) in enumerate(_keys(n_steps))],
-    )
+    episodes = [
+        {"episode_id": e, "path": f"episode-{e}.mcap", "seed": e, "content_hash": f"hash{e}"}
+        for e in range(n_steps // PER_EPISODE)
+    ]
+    steps = [
+        {"episode_id": e, "step": s, "label": str(y[i]), "attempted": "straighten"}
+        for i, (e, s) in enumerate(_keys(n_steps))
+    ]
+    _insert(con, tables.EPISODES, episodes)
+    _insert(con, tables.STEPS, steps)
     con.close()
     return add_features(db, kind, y, classes, seed=seed), y
 
 
 PER_EPISODE = 4
+_ZERO = {pa.types.is_integer: 0, pa.types.is_floating: 0.0, pa.types.is_boolean: False}
+
+
+def _insert(
+    con: duckdb.DuckDBPyConnection, table: tables.Table, rows: list[dict[str, Any]]
+) -> None:
+    """Rows of the index's own `table` (its DDL and Arrow schema from the code) holding the
+    given columns; every other column its type's zero (the learning code reads none)."""
+
+    def zero(kind: pa.DataType) -> object:
+        return next((v for test, v in _ZERO.items() if test(kind)), "")
+
+    full = [{f.name: row.get(f.name, zero(f.type)) for f in table.schema} for row in rows]
+    con.register("incoming", pa.Table.from_pylist(full, schema=table.schema))
+    con.execute(f"INSERT INTO {table.name} SELECT * FROM incoming")
+    con.unregister("incoming")
 
 
 def _keys(n_steps: int) -> list[tuple[int, int]]:

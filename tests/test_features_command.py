@@ -15,10 +15,16 @@ import pytest
 from index_support import copy_episodes, rows
 from knotlog_runner import run_knotlog
 
+from knotlog.analysis import feature_kinds
 from knotlog.analysis.features import TrajectoryOnly, TrajectoryShapeContext
 
-TSC_DEFAULT = 2 * 10 * 15 * 11 * 12  # grippers x T x bins
-TRAJ_DEFAULT = 2 * (3 * 10 + 1)
+
+def n_features(kind: str, **params: object) -> int:
+    """The length of a `kind` vector with these parameters, as the transformer says."""
+    return int(feature_kinds.make_estimators([kind], {kind: params})[kind].n_features_out_)
+
+
+TSC_DEFAULT, TRAJ_DEFAULT = n_features("tsc"), n_features("traj")
 
 
 def knotlog(*args: str) -> subprocess.CompletedProcess[str]:
@@ -116,7 +122,7 @@ def test_second_run_computes_nothing_and_new_parameters_recompute(
                    "FROM features GROUP BY kind ORDER BY kind")  # fmt: skip
     assert lengths == [
         ("traj", TRAJ_DEFAULT, TRAJ_DEFAULT, n_steps),
-        ("tsc", 2 * 3 * 1980, 2 * 3 * 1980, n_steps),
+        ("tsc", n_features("tsc", T=3), n_features("tsc", T=3), n_steps),
     ]
     assert [r for r in vectors(db) if r[2] == "traj"] == [r for r in before if r[2] == "traj"]
     back = features(db, "--kind", "tsc")

@@ -23,7 +23,7 @@ from knotlog.analysis import feature_kinds
 from knotlog.analysis.learn.dataset import blocks_of
 from knotlog.analysis.model import ModelFileError, modelfile, ovo
 from knotlog.analysis.model.modelfile import Model
-from knotlog.analysis.model.prediction import classify, predict_index
+from knotlog.analysis.model.prediction import PREDICTIONS_DDL, classify, predict_index
 from knotlog.analysis.model.train import Trained, train
 from knotlog.core.errors import KnotlogError
 
@@ -324,10 +324,7 @@ def test_predict_db_writes_the_predictions_table_replacing_its_own_rows(
     model_path = trained[2]
     model = modelfile.load(model_path)
     con = duckdb.connect(str(db))
-    con.execute(
-        "CREATE TABLE predictions (model_hash VARCHAR NOT NULL, episode_id BIGINT NOT NULL, "
-        "step INTEGER NOT NULL, predicted VARCHAR NOT NULL, confidence DOUBLE NOT NULL)"
-    )
+    con.execute(PREDICTIONS_DDL)
     con.execute("INSERT INTO predictions VALUES ('other', 0, 0, 'failure', 0.5)")
     con.execute(f"INSERT INTO predictions VALUES ('{model.sha256}', 99, 0, 'stale', 0.5)")
     con.close()

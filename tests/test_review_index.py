@@ -13,6 +13,7 @@ from index_support import copy_episodes
 from knotlog_runner import knotlog
 from test_review_episode import read_rrd, verify
 
+from knotlog.analysis.model.prediction import PREDICTIONS_DDL
 from knotlog.cli import main
 
 
@@ -96,10 +97,7 @@ def test_predictions_in_the_index_are_shown_right_or_wrong(
     copied = _writable_copy(db, tmp_path)
     with duckdb.connect(str(copied)) as con:
         steps = con.execute("SELECT episode_id, step, label FROM steps ORDER BY 1, 2").fetchall()
-        con.execute(
-            "CREATE TABLE predictions (model_hash VARCHAR, episode_id BIGINT, step INTEGER, "
-            "predicted VARCHAR, confidence DOUBLE)"
-        )
+        con.execute(PREDICTIONS_DDL)
         (e0, s0, label0), (e1, s1, label1) = steps[0], steps[1]
         wrong = "failure" if label1 != "failure" else "straighten"
         con.execute(
