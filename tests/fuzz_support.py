@@ -21,10 +21,10 @@ from hypothesis import HealthCheck, settings
 from hypothesis import seed as hypothesis_seed
 from mcap.reader import NonSeekingReader, make_reader
 
-from knotlog.analysis.index.errors import DamagedFileError
-from knotlog.analysis.index.inflate import MAX_INFLATION
 from knotlog.analysis.index.scan import FileIdentity, scan
 from knotlog.analysis.index.tables import ERROR_KINDS
+from knotlog.schemas.mcapio.damage import DamagedFileError
+from knotlog.schemas.mcapio.inflate import MAX_INFLATION
 
 # What indexing a file may hold at once: its chunks decompressed (at most MAX_INFLATION
 # times its size), one by one and joined, and a few machine integers per message (fewer

@@ -7,7 +7,7 @@ import pytest
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 
-from knotlog.analysis.index import decode
+from knotlog.schemas import decode
 from knotlog.schemas.generated.knotlog.gripper_state_pb2 import GripperState
 
 

@@ -1,4 +1,4 @@
-"""Fuzzing the indexer's MCAP and protobuf parsers (`knotlog.analysis.index.mcapfile`, `decode`):
+"""Fuzzing the indexer's MCAP and protobuf parsers (`knotlog.schemas.mcapio.file`, `decode`):
 real episode files, mutated, are indexed without a crash, within a memory bound, and
 never as clean when the mcap library finds them damaged (`fuzz_support.check`)."""
 

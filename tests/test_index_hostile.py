@@ -13,11 +13,11 @@ from fuzz_support import held, time_limit
 from mcap_builder import Lie, Message, episode_file
 from mcap_layout import without_crcs
 
-from knotlog.analysis.index.errors import DamagedFileError
 from knotlog.analysis.index.scan import FileIdentity, scan
-from knotlog.analysis.index.spans import indexed, walk
 from knotlog.schemas import topics
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.mcapio.damage import DamagedFileError
+from knotlog.schemas.mcapio.spans import indexed, walk
 
 STEP = StepResult(index=0, start_time_ns=1, end_time_ns=2).SerializeToString()
 STEP_MESSAGE = Message(topics.STEP_RESULT.name, 1, STEP)

@@ -10,7 +10,7 @@ from index_support import copy_episodes, recorded, rows
 from knotlog_runner import knotlog
 from policy_support import record_misaimed_episode
 
-from knotlog.analysis.index import decode
+from knotlog.schemas import clouds as point_clouds
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_clouds_only_with_the_option_and_read_back_exactly(
         raise AssertionError("a cloud payload was decoded without --clouds")
 
     with monkeypatch.context() as patch:
-        patch.setattr(decode, "cloud_points", refuse)
+        patch.setattr(point_clouds, "cloud_points", refuse)
         assert knotlog(capsys, "index", str(indexed), "--db", str(db)).code == 0
     run = knotlog(capsys, "index", str(indexed), "--db", str(db), "--clouds")
     assert run.code == 0 and f"indexed    {len(list(indexed.glob('*.mcap')))}" in run.out

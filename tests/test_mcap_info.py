@@ -88,10 +88,11 @@ def test_a_non_mcap_or_empty_or_missing_file_is_a_one_line_error(
 ) -> None:
     text = tmp_path / "README.md"
     text.write_text("# not a log\n" * 10)
-    assert one_line_error(*info(capsys, text)) == f"knotlog: {text}: not an MCAP file\n"
+    no_magic = "not an MCAP file (no MCAP magic at the start)"
+    assert one_line_error(*info(capsys, text)) == f"knotlog: {text}: {no_magic}\n"
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
-    assert one_line_error(*info(capsys, empty)) == f"knotlog: {empty}: not an MCAP file\n"
+    assert one_line_error(*info(capsys, empty)) == f"knotlog: {empty}: empty file\n"
     missing = tmp_path / "missing.mcap"
     assert "cannot open" in one_line_error(*info(capsys, missing))
 
@@ -108,7 +109,10 @@ def test_an_mcap_that_is_not_a_knotlog_episode_is_a_one_line_error(
         writer.add_message(channel, log_time=1, data=b"{}", publish_time=1)
         writer.finish()  # type: ignore[no-untyped-call]
     err = one_line_error(*info(capsys, other))
-    assert err == f"knotlog: {other}: not a knotlog episode (no 'episode' metadata record)\n"
+    assert err == (
+        f"knotlog: {other}: MCAP file that is not a knotlog episode (no 'episode' metadata "
+        "and /step/result channel; channels: /chatter (demo))\n"
+    )
 
 
 def test_a_corrupt_chunk_is_a_one_line_error(
@@ -119,4 +123,4 @@ def test_a_corrupt_chunk_is_a_one_line_error(
     data = bytearray(bad.read_bytes())
     data[len(data) // 3] ^= 0xFF  # inside a chunk (the images make chunks most of the file)
     bad.write_bytes(bytes(data))
-    assert "corrupt" in one_line_error(*info(capsys, bad))
+    assert "CRC mismatch in the data section" in one_line_error(*info(capsys, bad))

@@ -17,8 +17,8 @@ from knotlog.recorder.policy import draw_variation, perceive, step_rng
 from knotlog.recorder.primitives import REGISTRY
 from knotlog.recorder.records import EpisodeSettings
 from knotlog.schemas import topics
+from knotlog.schemas.episode_file import EpisodeFile, episode_infos, step_results
 from knotlog.schemas.generated.knotlog.step_plan_pb2 import StepPlan
-from knotlog.schemas.reader import EpisodeReader
 
 
 @pytest.fixture(scope="module")
@@ -41,12 +41,13 @@ def cloud_of(payload: bytes) -> np.ndarray:
 def replanned(path: Path) -> list[tuple[bytes, bytes, Memory]]:
     """Per step: the logged plan, the plan rebuilt from the log, and the memory carried
     into the step (before its picture was checked against it)."""
-    with EpisodeReader(path) as reader:
-        settings = EpisodeSettings(**json.loads(reader.metadata["episode_settings"]))
-        clouds = [cloud_of(p) for _, _, p in reader.raw_messages([topics.SCENE_POINTS.name])]
-        plans = [p for _, _, p in reader.raw_messages([topics.STEP_PLAN.name])]
-        results = reader.step_results()
-        seed = reader.seed
+    with EpisodeFile.open(path) as episode:
+        settings = EpisodeSettings(**json.loads(episode.metadata["episode_settings"]))
+        columns = episode.columns([topics.SCENE_POINTS, topics.STEP_PLAN, topics.STEP_RESULT])
+        clouds = [cloud_of(p) for p in columns(topics.SCENE_POINTS).in_time_order().payloads()]
+        plans = columns(topics.STEP_PLAN).in_time_order().payloads()
+        results = step_results(columns)
+        seed = int(episode.metadata["seed"])
     assert len(clouds) == len(plans) == len(results) > 0
     memory, out = Memory(), []
     for cloud, logged, result in zip(clouds, plans, results, strict=True):
@@ -105,8 +106,8 @@ def test_plans_drawn_with_variation_are_rebuilt_from_the_episode_seed_and_step(
 
 
 def step_label(path: Path, index: int) -> str:
-    with EpisodeReader(path) as reader:
-        return str(reader.step_results()[index].label)
+    with EpisodeFile.open(path) as episode:
+        return str(step_results(episode.columns([topics.STEP_RESULT]))[index].label)
 
 
 def placement(x: float = 0.0, y: float = 0.0) -> EndPlacement:
@@ -152,9 +153,10 @@ def test_the_episode_info_says_why_the_episode_ended(nominal_episode: Path) -> N
     from knotlog.recorder.episode import MAX_STEPS_REASON
     from knotlog.recorder.policy import STOP_REASONS
 
-    with EpisodeReader(nominal_episode) as reader:
-        info = reader.episode_info()
-        results = reader.step_results()
+    with EpisodeFile.open(nominal_episode) as episode:
+        columns = episode.columns([topics.STEP_RESULT, topics.EPISODE_INFO])
+        info = episode_infos(columns)[-1]
+        results = step_results(columns)
     assert info is not None and info.end_reason in (*STOP_REASONS, MAX_STEPS_REASON)
     tied = results[-1].label == "tighten"
     assert (info.end_reason == "knot_tied") == tied, (info.end_reason, results[-1].label)

@@ -96,7 +96,7 @@ def test_info_reports_each_bad_file_and_summarises_the_others(
     run = knotlog(capsys, "info", str(text), str(good), str(missing))
     assert run.code == 1
     assert run.err.splitlines() == [
-        f"knotlog: {text}: not an MCAP file",
+        f"knotlog: {text}: not an MCAP file (no MCAP magic at the start)",
         f"knotlog: {missing}: cannot open: No such file or directory",
     ]
     assert run.out.splitlines()[0] == str(good) and "topics" in run.out

@@ -229,15 +229,16 @@ def write(con: duckdb.DuckDBPyConnection, rows: pa.Table) -> None:
 
 def read_clouds(task: EpisodeTask) -> dict[int, NDArray[np.float32]]:
     """Each step's scene cloud from the episode's MCAP file (the first one logged in it)."""
-    from knotlog.analysis.index.decode import cloud_points
-    from knotlog.schemas.reader import EpisodeReader
+    from knotlog.schemas.clouds import cloud_points
+    from knotlog.schemas.episode_file import EpisodeFile
 
     starts = np.array([s for _, s, _ in task.steps], np.int64)
     ends = np.array([e for _, _, e in task.steps], np.int64)
     order = np.argsort(starts)
     out: dict[int, NDArray[np.float32]] = {}
-    with EpisodeReader(task.path, verify=False) as log:
-        for _, time_ns, payload in log.raw_messages([SCENE_TOPIC]):
+    with EpisodeFile.open(task.path, finished=True) as episode:  # as before: no recovered file
+        scene = episode.columns([SCENE_TOPIC])(SCENE_TOPIC).in_time_order()
+        for time_ns, payload in zip(scene.times.tolist(), scene.payloads(), strict=True):
             k = int(np.searchsorted(starts[order], time_ns, side="right")) - 1
             if k < 0:
                 continue
@@ -300,7 +301,7 @@ def compute_all(
         for task in tasks:
             yield compute(task, estimators)
         return
-    for module in ("knotlog.analysis.index.decode", "knotlog.schemas.reader"):
+    for module in ("knotlog.schemas.clouds", "knotlog.schemas.episode_file"):
         importlib.import_module(module)  # once, before the workers fork
 
     count = min(workers, len(tasks), os.cpu_count() or 1)

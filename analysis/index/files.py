@@ -15,13 +15,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from knotlog.analysis.index.errors import DamagedFileError
 from knotlog.analysis.index.rows import EpisodeParts
 from knotlog.analysis.index.scan import FileIdentity, scan_parts
 from knotlog.analysis.index.store import Known
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import printable
 from knotlog.schemas import topics
+from knotlog.schemas.mcapio.damage import DamagedFileError
 
 
 @dataclass(frozen=True)

@@ -14,13 +14,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from numpy.typing import NDArray
 
-from knotlog.analysis.index import decode, tables
-from knotlog.analysis.index.spans import Spans
-from knotlog.schemas import topics
+from knotlog.analysis.index import tables
+from knotlog.schemas import clouds as point_clouds
+from knotlog.schemas.episode_columns import GRIPPERS, Column, gripper_poses, step_of
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
-
-GRIPPERS = tuple(topics.GRIPPER_FRAMES)  # ("left", "right")
-_FRAMES = list(topics.GRIPPER_FRAMES.values())  # frame i: GRIPPERS[i]
 
 
 @dataclass(frozen=True)
@@ -91,30 +88,6 @@ def _trajectory_table(parts: Sequence[EpisodeParts]) -> pa.Table:
     return pa.Table.from_arrays(columns, schema=tables.TRAJECTORIES.schema)
 
 
-@dataclass(frozen=True)
-class Column:
-    """The messages of one topic: their log times and where their payloads lie in `data`
-    (a file's chunks, decompressed end to end)."""
-
-    data: bytes
-    spans: Spans
-
-    @property
-    def times(self) -> NDArray[np.int64]:
-        return self.spans.times
-
-    def payloads(self) -> list[bytes]:
-        return self.spans.payloads(self.data)
-
-    def views(self) -> list[memoryview]:
-        view = memoryview(self.data)  # slices of a view copy nothing
-        starts, ends = self.spans.starts.tolist(), self.spans.ends.tolist()
-        return [view[a:b] for a, b in zip(starts, ends, strict=True)]
-
-    def array(self) -> NDArray[np.uint8]:
-        return np.frombuffer(self.data, np.uint8)
-
-
 def from_tuples(table: tables.Table, rows: Sequence[tuple[object, ...]]) -> pa.Table:
     columns: list[Sequence[object]] = (
         list(zip(*rows, strict=True)) if rows else [[] for _ in table.schema]
@@ -125,16 +98,6 @@ def from_tuples(table: tables.Table, rows: Sequence[tuple[object, ...]]) -> pa.T
     )
 
 
-def _step_of(results: Sequence[StepResult], times: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Index into `results` of the step each time falls in ([start, end]), or -1."""
-    starts = np.array([r.start_time_ns for r in results], np.int64)
-    ends = np.array([r.end_time_ns for r in results], np.int64)
-    k = np.searchsorted(starts, times, side="right") - 1
-    inside = k >= 0
-    inside[inside] = times[inside] <= ends[k[inside]]
-    return np.where(inside, k, -1)
-
-
 def steps(
     results: Sequence[StepResult],
     episode_id: int,
@@ -142,7 +105,7 @@ def steps(
     scene_sizes: Sequence[int],
 ) -> list[tuple[object, ...]]:
     points: list[int | None] = [None] * len(results)
-    for k, size in zip(_step_of(results, scene_times).tolist(), scene_sizes, strict=True):
+    for k, size in zip(step_of(results, scene_times).tolist(), scene_sizes, strict=True):
         if k >= 0:
             points[k] = size
     return [
@@ -165,10 +128,10 @@ def steps(
 
 def clouds(results: Sequence[StepResult], episode_id: int, scene: Column) -> pa.Table:
     """The scene cloud of each step, its points as FLOAT[3][]."""
-    which = _step_of(results, scene.times)
+    which = step_of(results, scene.times)
     keep = [i for i, k in enumerate(which.tolist()) if k >= 0]
     payloads = scene.payloads()
-    arrays = [decode.cloud_points(payloads[i]) for i in keep]
+    arrays = [point_clouds.cloud_points(payloads[i]) for i in keep]
     sizes = np.array([len(a) for a in arrays], np.int32)
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int32)
     flat = np.concatenate(arrays).ravel() if arrays else np.zeros(0, np.float32)
@@ -189,38 +152,9 @@ def trajectories(
     states: Mapping[str, Column],
 ) -> Trajectory:
     """One row per gripper pose sample inside a step, with the jaws' state at that time."""
-    times, codes, xyz, quat = decode.transforms_at(
-        transforms.array(), transforms.spans.starts, transforms.spans.ends, _FRAMES
-    )
-    closed = np.zeros(len(times), np.bool_)
-    aperture = np.full(len(times), np.nan)
-    known = np.zeros(len(times), np.bool_)
-    columns = [states[gripper] for gripper in GRIPPERS]
-    if all(c.data is transforms.data for c in columns):  # both grippers' at once
-        all_closed, all_aperture = decode.gripper_states_at(
-            transforms.array(),
-            np.concatenate([c.spans.starts for c in columns]),
-            np.concatenate([c.spans.ends for c in columns]),
-        )
-    else:
-        decoded = [
-            decode.gripper_states_at(c.array(), c.spans.starts, c.spans.ends) for c in columns
-        ]
-        all_closed, all_aperture = (np.concatenate(d) for d in zip(*decoded, strict=True))
-    first = 0
-    for code, column in enumerate(columns):
-        last = first + len(column.times)
-        state_closed, state_aperture = all_closed[first:last], all_aperture[first:last]
-        first = last
-        order = np.argsort(column.times, kind="stable")
-        state_times = column.times[order]
-        mine = (codes == code).nonzero()[0]
-        at = np.searchsorted(state_times, times[mine], side="right") - 1  # latest state
-        ok = at >= 0
-        closed[mine[ok]] = state_closed[order][at[ok]]
-        aperture[mine[ok]] = state_aperture[order][at[ok]]
-        known[mine[ok]] = True
-    which = _step_of(results, times) if results else np.full(len(times), -1)
+    poses = gripper_poses(transforms, states)
+    times, codes = poses.times, poses.codes
+    which = step_of(results, times)
     keep = ((which >= 0) & (codes >= 0)).nonzero()[0]
     keep = keep[np.lexsort((codes[keep], times[keep]))]
     step_numbers = np.array([r.index for r in results], np.int32)
@@ -228,8 +162,8 @@ def trajectories(
         step_numbers[which[keep]] if len(keep) else np.zeros(0, np.int32),
         codes[keep].astype(np.int8),
         times[keep],
-        np.concatenate([xyz[keep].T, quat[keep].T]),
-        closed[keep],
-        aperture[keep],
-        known[keep],
+        np.concatenate([poses.position[keep].T, poses.rotation[keep].T]),
+        poses.closed[keep],
+        poses.aperture[keep],
+        poses.known[keep],
     )

@@ -8,7 +8,6 @@ cut short gives the rows of its complete chunks, marked `recovered`.
 
 from __future__ import annotations
 
-import struct
 from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -16,13 +15,12 @@ from dataclasses import dataclass
 import pyarrow as pa
 from google.protobuf.message import DecodeError
 
-from knotlog.analysis.index import decode, rows
-from knotlog.analysis.index.errors import DamagedFileError
-from knotlog.analysis.index.mcapfile import Data, McapFile
-from knotlog.analysis.index.spans import NO_SPANS
+from knotlog.analysis.index import rows
 from knotlog.schemas import SCHEMA_VERSION, topics
-from knotlog.schemas.generated.knotlog.episode_info_pb2 import EpisodeInfo
-from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.clouds import cloud_size
+from knotlog.schemas.episode_file import EpisodeFile, episode_infos, step_results, undecodable
+from knotlog.schemas.mcapio.damage import DamagedFileError
+from knotlog.schemas.mcapio.file import Data
 
 _SMALL_TOPICS = (
     topics.STEP_RESULT,
@@ -61,83 +59,46 @@ def scan_parts(
 ) -> rows.EpisodeParts:
     """`scan`'s rows before they are Arrow tables (the indexer makes those per batch);
     they hold nothing of `data`, which may be a buffer reused for the next file."""
-    file = McapFile.parse(data)
-    meta = file.metadata.get(topics.METADATA_NAME)
-    by_topic = {channel.topic: channel for channel in file.channels.values()}
-    step_channel = by_topic.get(topics.STEP_RESULT.name)
-    step_schema = step_channel.schema_name if step_channel is not None else None
-    if meta is None or step_schema != StepResult.DESCRIPTOR.full_name:
-        if not file.complete and not file.chunks:
-            raise DamagedFileError("truncated", "cut short before its first complete chunk")
-        described = ", ".join(f"{c.topic} ({c.schema_name or '-'})" for c in by_topic.values())
-        raise DamagedFileError(
-            "not_knotlog",
-            f"MCAP file that is not a knotlog episode (no {topics.METADATA_NAME!r} metadata "
-            f"and {topics.STEP_RESULT.name} channel; channels: {described or 'none'})",
-        )
-    if file.loose_messages:
-        raise DamagedFileError(
-            "not_knotlog",
-            f"MCAP file with {file.loose_messages} messages outside chunks (knotlog writes "
-            "its messages in chunks, the only ones this index reads)",
-        )
-    version = meta.get("schema_version", "")
-    if version != str(SCHEMA_VERSION):
-        raise DamagedFileError(
-            "schema_version",
-            f"knotlog schema version {version or '?'}, this index reads {SCHEMA_VERSION}",
-        )
-    if file.statistics is None:
-        for ref in file.chunks:
-            ref.message_indexes = None  # count every channel's messages by walking
-    wanted = {t.name: by_topic[t.name].id for t in _SMALL_TOPICS if t.name in by_topic}
-    try:
-        found = file.messages(set(wanted.values()))
-    except (ValueError, IndexError, struct.error) as e:  # DamagedFileError passes through
-        raise DamagedFileError("corrupt", f"unparsable chunk ({type(e).__name__}: {e})") from e
-    counts = defaultdict(int, found.counts)
+    with EpisodeFile(data) as episode:
+        return _parts(episode, identity, episode_id, clouds=clouds)
 
-    def column(topic: topics.Topic) -> rows.Column:
-        return rows.Column(found.data, found.spans.get(wanted.get(topic.name, -1), NO_SPANS))
 
+def _parts(
+    episode: EpisodeFile, identity: FileIdentity, episode_id: int, *, clouds: bool
+) -> rows.EpisodeParts:
+    meta = episode.metadata
+    column = episode.columns(_SMALL_TOPICS)
     try:
-        results = sorted(
-            (StepResult.FromString(p) for p in column(topics.STEP_RESULT).payloads()),
-            key=lambda r: r.index,
-        )
+        results = step_results(column)
         for r in results:  # what goes into INTEGER and BIGINT columns must fit them
             _in_range("a step result's index", r.index, bits=32)
             _in_range("a step result's start_time_ns", r.start_time_ns, bits=64)
             _in_range("a step result's end_time_ns", r.end_time_ns, bits=64)
-        infos = [EpisodeInfo.FromString(p) for p in column(topics.EPISODE_INFO).payloads()]
+        infos = episode_infos(column)
         scene = column(topics.SCENE_POINTS)
-        scene_sizes = [decode.cloud_size(p) for p in scene.views()]
+        scene_sizes = [cloud_size(p) for p in scene.views()]
         steps = rows.steps(results, episode_id, scene.times, scene_sizes)
         cloud_rows = rows.clouds(results, episode_id, scene) if clouds else None
         states = {g: column(t) for g, t in topics.GRIPPER_STATES.items()}
         trajectory = rows.trajectories(results, column(topics.GRIPPER_TRANSFORMS), states)
     except (ValueError, DecodeError) as e:
-        raise DamagedFileError("corrupt", f"undecodable message ({e})") from e
-    if file.statistics is not None:
-        statistics = file.statistics
-        counts = defaultdict(int, statistics.channel_message_counts)
+        raise undecodable(e) from e
+    statistics = episode.statistics(column)
+    counts = defaultdict(int, statistics.counts)
+    if episode.summarised:
         _in_range("a channel's message count", max(counts.values(), default=0), bits=64)
-        n_messages = _in_range("the message count", statistics.message_count, bits=64)
-        start = _in_range("the message start time", statistics.message_start_time, bits=64)
-        end = _in_range("the message end time", statistics.message_end_time, bits=64)
-    else:
-        seen = [s.times for s in found.spans.values() if len(s.times)]
-        n_messages = sum(counts.values())
-        start = int(min(t.min() for t in seen)) if seen else 0
-        end = int(max(t.max() for t in seen)) if seen else 0
+        _in_range("the message count", statistics.messages, bits=64)
+        _in_range("the message start time", statistics.start_ns, bits=64)
+        _in_range("the message end time", statistics.end_ns, bits=64)
+    n_messages, start, end = statistics.messages, statistics.start_ns, statistics.end_ns
     knot = infos[-1].overhand if infos else bool(results and results[-1].overhand)
-    episode = {
+    row = {
         "episode_id": episode_id,
         "path": identity.path,
         "size_bytes": identity.size_bytes,
         "mtime_ns": identity.mtime_ns,
         "content_hash": identity.content_hash,
-        "status": "ok" if file.complete else "recovered",
+        "status": "ok" if episode.complete else "recovered",
         "seed": _int(meta, "seed", bits=64),
         "base_seed": _int(meta, "base_seed", bits=64),
         "episode_index": _int(meta, "index", bits=32),
@@ -158,13 +119,13 @@ def scan_parts(
     }
     channel_rows = [
         (episode_id, c.topic, c.schema_name, c.schema_encoding, c.message_encoding, counts[c.id])
-        for c in sorted(file.channels.values(), key=lambda c: c.id)
+        for c in episode.channels
     ]
-    status = str(episode["status"])
+    status = str(row["status"])
     return rows.EpisodeParts(
         status,
         episode_id,
-        episode,
+        row,
         steps,
         trajectory,
         channel_rows,

@@ -52,8 +52,8 @@ def read_episode(path: Path) -> EpisodeFile:
 
     from knotlog.analysis.features import store
     from knotlog.analysis.index import keys, recovery
-    from knotlog.analysis.index.errors import DamagedFileError
     from knotlog.analysis.index.scan import FileIdentity, scan
+    from knotlog.schemas.mcapio.damage import DamagedFileError
 
     try:
         data = path.read_bytes()

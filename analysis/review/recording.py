@@ -23,7 +23,8 @@ from numpy.typing import NDArray
 
 from knotlog.analysis.review import grippers, texts
 from knotlog.analysis.review.columns import Sender, within
-from knotlog.analysis.review.episode import GRIPPERS, Episode
+from knotlog.analysis.review.episode import Episode
+from knotlog.schemas.episode_columns import GRIPPERS
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 CARD_PATH = "/step"

@@ -18,8 +18,14 @@ from knotlog.recorder.log.schedule import Schedule
 from knotlog.recorder.progress import StepProgress, StepTally
 from knotlog.recorder.simulator_import import simulator_import
 from knotlog.schemas import topics
+from knotlog.schemas.episode_file import (
+    EpisodeFile,
+    EpisodeFileError,
+    episode_infos,
+    step_results,
+)
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult as StepResultMessage
-from knotlog.schemas.reader import EpisodeFileError, EpisodeReader, TopicSummary
+from knotlog.schemas.topic_summaries import TopicSummary, topic_summaries
 
 if TYPE_CHECKING:
     from knotlog.recorder.records import StepResult
@@ -119,8 +125,8 @@ def info(args: argparse.Namespace) -> int:
     shown = failed = 0
     for name in args.files:
         try:
-            with EpisodeReader(name) as log:
-                lines = describe(log)
+            with EpisodeFile.open(name, finished=True) as episode:
+                lines = describe(episode)
         except EpisodeFileError as e:
             print(f"{PROG}: {one_line(e)}", file=sys.stderr, flush=True)
             failed += 1
@@ -132,14 +138,18 @@ def info(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def describe(log: EpisodeReader) -> list[str]:
+def describe(log: EpisodeFile) -> list[str]:
     meta = log.metadata
-    results = log.step_results()
+    columns = log.columns([topics.STEP_RESULT, topics.EPISODE_INFO])
+    results = step_results(columns)
     failures = sum(r.label == "failure" for r in results)
     knot = "yes" if results and results[-1].overhand else "no"
-    episode = log.episode_info()
+    infos = episode_infos(columns)
+    episode = infos[-1] if infos else None
     ended = f", ended: {episode.end_reason}" if episode is not None and episode.end_reason else ""
-    duration_ns = log.end_ns - log.start_ns
+    statistics = log.statistics(columns)
+    start_ns, end_ns = statistics.start_ns, statistics.end_ns
+    duration_ns = end_ns - start_ns
     lines = [
         str(log.path),
         f"  seed      {meta.get('seed', '?')} (base seed {meta.get('base_seed', '?')}, "
@@ -149,9 +159,9 @@ def describe(log: EpisodeReader) -> list[str]:
         f"images {'yes' if meta.get('images') == 'true' else 'no'}",
         f"  platform  {platform_info.describe(meta.get('platform'))}",
         f"  duration  {_seconds(duration_ns)} of simulation time "
-        f"({_seconds(log.start_ns)} to {_seconds(log.end_ns)})",
-        f"  size      {_size(log.size_bytes)}, {log.chunk_count} chunks, "
-        f"{log.message_count:,} messages",
+        f"({_seconds(start_ns)} to {_seconds(end_ns)})",
+        f"  size      {_size(log.size_bytes)}, {len(log.mcap.chunks)} chunks, "
+        f"{statistics.messages:,} messages",
         f"  steps     {len(results)} ({failures} failed), knot tied: {knot}{ended}",
     ]
     rows: list[tuple[str, ...]] = [("step", "attempted", "label", "reason", "crossings", "time")]
@@ -163,7 +173,7 @@ def describe(log: EpisodeReader) -> list[str]:
     lines += aligned(rows, indent=4, right=(0,))
     lines.append("  topics")
     rows = [("topic", "schema", "messages", "rate", "while active")]
-    rows += [_topic_row(t, duration_ns) for t in log.topic_summaries()]
+    rows += [_topic_row(t, duration_ns) for t in topic_summaries(log)]
     lines += aligned(rows, indent=4, right=(2, 3, 4))
     return lines
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from knotlog.core.errors import KnotlogError
 from knotlog.schemas import topics
+from knotlog.schemas.episode_file import EpisodeFile, step_results
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
-from knotlog.schemas.reader import EpisodeReader
 
 # Same as recorder.episode.EPISODES_PER_BASE_SEED (a test checks), without importing the
 # simulator into the process that only schedules.
@@ -86,7 +86,7 @@ def finished_episodes(
                 f"{path} belongs to base seed {base}, not {base_seed}: "
                 "use another --out, or --overwrite"
             )
-        with EpisodeReader(path) as log:
+        with EpisodeFile.open(path, finished=True) as log:
             for key, value in expected_metadata.items():
                 if key in topics.PER_EPISODE_KEYS or log.metadata.get(key) == value:
                     continue
@@ -99,7 +99,7 @@ def finished_episodes(
                 raise KnotlogError(
                     f"{path} was recorded with other settings ({change}): use --overwrite"
                 )
-            found[index] = log.step_results()
+            found[index] = step_results(log.columns([topics.STEP_RESULT]))
     return found
 
 

@@ -25,10 +25,10 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Metadata, MetadataIndex, Statistics
 from numpy.typing import NDArray
 
-from knotlog.analysis.index.decode import unaligned
-from knotlog.analysis.index.errors import DamagedFileError
-from knotlog.analysis.index.inflate import Budget, decompress
-from knotlog.analysis.index.spans import (
+from knotlog.schemas.decode import unaligned
+from knotlog.schemas.mcapio.damage import DamagedFileError
+from knotlog.schemas.mcapio.inflate import Budget, decompress
+from knotlog.schemas.mcapio.spans import (
     MESSAGE_HEADER,
     NO_SPANS,
     OP_CHANNEL,

@@ -8,19 +8,15 @@ message in lockstep (round k: the k-th field of each), which gives the transform
 FrameTransforms, then each transform's timestamp, child frame, translation and rotation,
 and a GripperState's aperture and closed flag. Fixed-size values are read in place
 through `unaligned` views (a double or a 64-bit word starting at any byte), varints of up
-to 8 bytes from such words with bit arithmetic, so no payload is copied. Point-cloud
-payloads are never parsed: `cloud_size` walks a cloud's top-level fields and skips its
-`data` by length."""
+to 8 bytes from such words with bit arithmetic, so no payload is copied. Point clouds are
+read in `knotlog.schemas.clouds`."""
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
-from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import DecodeError
 from numpy.typing import NDArray
@@ -368,57 +364,3 @@ def gripper_states_at(
     if len(has):
         closed[has] = _varints(data, closed_start[has])[0] != 0
     return closed, aperture
-
-
-def _read_varint(data: bytes | memoryview, at: int) -> tuple[int, int]:
-    value, shift = 0, 0
-    while True:
-        byte = data[at]
-        value |= (byte & 0x7F) << shift
-        at += 1
-        if byte < 0x80:
-            return value, at
-        shift += 7
-
-
-def cloud_size(payload: bytes | memoryview) -> int:
-    """Number of points of a foxglove.PointCloud, from its stride and the length of its
-    `data` field, without reading the data."""
-    at, stride, size = 0, 0, 0
-    try:
-        while at < len(payload):
-            key, at = _read_varint(payload, at)
-            number, wire = key >> 3, key & 7
-            if wire == 0:
-                _, at = _read_varint(payload, at)
-            elif wire == 1:
-                at += 8
-            elif wire == 5:
-                if number == 4:  # point_stride, fixed32
-                    (stride,) = struct.unpack_from("<I", payload, at)
-                at += 4
-            elif wire == 2:
-                length, at = _read_varint(payload, at)
-                if number == 6:  # data
-                    size = length
-                at += length
-            else:
-                raise ValueError(f"cannot decode foxglove.PointCloud: wire type {wire}")
-    except (IndexError, struct.error):  # a varint or a fixed32 cut short
-        at = len(payload) + 1
-    if at != len(payload):
-        raise ValueError("cannot decode foxglove.PointCloud: truncated field")
-    return size // stride if stride else 0
-
-
-def cloud_points(payload: bytes) -> NDArray[np.float32]:
-    """The (n, 3) float32 points of a foxglove.PointCloud with x, y, z fields."""
-    cloud = PointCloud.FromString(payload)
-    offsets = {f.name: (f.offset, f.type) for f in cloud.fields}
-    if [offsets.get(axis) for axis in "xyz"] != [
-        (4 * i, PackedElementField.FLOAT32) for i in range(3)
-    ]:
-        raise ValueError("scene cloud without float32 x, y, z at offsets 0, 4, 8")
-    stride = cloud.point_stride
-    rows = np.frombuffer(cloud.data, np.uint8).reshape(-1, stride)[:, :12]
-    return np.ascontiguousarray(rows).view("<f4").reshape(-1, 3)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import lz4.frame  # type: ignore[import-untyped]
 import zstandard
 
-from knotlog.analysis.index.errors import DamagedFileError
+from knotlog.schemas.mcapio.damage import DamagedFileError
 
 MAX_INFLATION = 100  # a file's chunks may decompress to at most this many times its size
 
