@@ -9,7 +9,10 @@ demand, and the messages of a channel in a chunk come out as arrays of log times
 payload offsets, from the chunk's message index when there is one: no message is
 parsed unless the caller asks for it. `messages` does it for a whole file at once: every
 chunk decompressed into one buffer, every wanted channel's message indexes checked in one
-go. The summary's records are read with `struct` (`_Fields`), not record objects.
+go. Schema, channel, statistics, chunk index and metadata records are read by the mcap
+library's record classes (`mcap.records`, a record's fields held inside it); chunks,
+message indexes, the footer and the data end by `struct` and numpy, in place: a chunk is
+not copied, a message index is one array.
 """
 
 from __future__ import annotations
@@ -18,11 +21,13 @@ import io
 import struct
 import zlib
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
-from mcap.records import Metadata, MetadataIndex, Statistics
+from mcap.opcode import Opcode
+from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
 from numpy.typing import NDArray
 
 from knotlog.schemas.decode import unaligned
@@ -43,9 +48,13 @@ from knotlog.schemas.mcapio.spans import (
 MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary start, summary offset start, crc
 _DATA_END_SIZE = 1 + 8 + 4
-OP_FOOTER, OP_CHUNK = 0x02, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS = 0x07, 0x08, 0x0B
-OP_METADATA, OP_METADATA_INDEX, OP_DATA_END = 0x0C, 0x0D, 0x0F
+OP_FOOTER, OP_CHUNK, OP_MESSAGE_INDEX = Opcode.FOOTER, Opcode.CHUNK, Opcode.MESSAGE_INDEX
+OP_CHUNK_INDEX, OP_STATISTICS = Opcode.CHUNK_INDEX, Opcode.STATISTICS
+OP_METADATA, OP_METADATA_INDEX, OP_DATA_END = (
+    Opcode.METADATA,
+    Opcode.METADATA_INDEX,
+    Opcode.DATA_END,
+)
 
 
 @dataclass(frozen=True)
@@ -113,55 +122,30 @@ class McapFile:
 
     def _record(self, op: int, start: int, end: int, data: bytes | None = None) -> None:
         buffer = self.data if data is None else data
-        if op == OP_SCHEMA:  # id, name, encoding (its data is not needed)
-            fields = _Fields(buffer, start, end)
-            schema_id = fields.u16()
-            self._schemas[schema_id] = (fields.string(), fields.string())
-        elif op == OP_CHANNEL:  # id, schema id, topic, message encoding (then metadata)
-            fields = _Fields(buffer, start, end)
-            channel_id, schema_id = fields.fixed(_TWO_U16)
-            topic, encoding = fields.string(), fields.string()
-            fields.skip(fields.u32())
-            name, schema_encoding = self._schemas.get(schema_id, ("", ""))
-            self.channels[channel_id] = ChannelInfo(
-                channel_id, topic, encoding, name, schema_encoding
+        if op == OP_SCHEMA:
+            schema = _read(Schema, buffer, start, end)
+            self._schemas[schema.id] = (schema.name, schema.encoding)
+        elif op == OP_CHANNEL:
+            channel = _read(Channel, buffer, start, end)
+            name, schema_encoding = self._schemas.get(channel.schema_id, ("", ""))
+            self.channels[channel.id] = ChannelInfo(
+                channel.id, channel.topic, channel.message_encoding, name, schema_encoding
             )
         elif op == OP_STATISTICS:
-            fields = _Fields(buffer, start, end)
-            (
-                message_count,
-                schema_count,
-                channel_count,
-                attachment_count,
-                metadata_count,
-                chunk_count,
-                message_start,
-                message_end,
-            ) = fields.fixed(_STATISTICS)
-            self.statistics = Statistics(
-                attachment_count=attachment_count,
-                channel_count=channel_count,
-                channel_message_counts=fields.u16_u64_map(),
-                chunk_count=chunk_count,
-                message_count=message_count,
-                message_end_time=message_end,
-                message_start_time=message_start,
-                metadata_count=metadata_count,
-                schema_count=schema_count,
-            )
-        elif op == OP_CHUNK_INDEX:  # start/end time, chunk offset and length, index offsets
-            fields = _Fields(buffer, start, end)
-            _, _, chunk_start, _ = fields.fixed(_CHUNK_INDEX)
+            self.statistics = _read(Statistics, buffer, start, end)
+        elif op == OP_CHUNK_INDEX:
+            index = _read(ChunkIndex, buffer, start, end)
+            chunk_start = index.chunk_start_offset
             if chunk_start + 9 + _CHUNK_HEAD > len(self.data) or self.data[chunk_start] != OP_CHUNK:
                 why = f"a chunk index points at byte {chunk_start}, not at a chunk"
                 raise DamagedFileError("corrupt", why)
-            offsets = fields.u16_u64_map() or None  # None: no index, walk the chunk
+            offsets = index.message_index_offsets or None  # None: no index, walk the chunk
             self.chunks.append(ChunkRef(chunk_start + 9, offsets))
         elif op == OP_METADATA:
-            metadata = Metadata.read(ReadDataStream(io.BytesIO(buffer[start:end])))
+            metadata = _read(Metadata, buffer, start, end)
             self.metadata.setdefault(metadata.name, dict(metadata.metadata))
         elif op == OP_METADATA_INDEX:
-            entry = MetadataIndex.read(ReadDataStream(io.BytesIO(buffer[start:end])))
+            entry = _read(MetadataIndex, buffer, start, end)
             op_found, length = struct.unpack_from("<BQ", self.data, entry.offset)
             if op_found != OP_METADATA:
                 raise DamagedFileError("corrupt", f"metadata index points at record {op_found:#x}")
@@ -342,58 +326,26 @@ def _records(data: Data, start: int, end: int) -> list[tuple[int, int, int]]:
     return out
 
 
-_STATISTICS = struct.Struct("<QHIIIIQQ")  # message count ... message end time
-_CHUNK_INDEX = struct.Struct("<QQQQ")  # message start, end time, chunk offset, length
-_TWO_U16 = struct.Struct("<HH")
 _CHUNK_HEAD = 8 + 8 + 8 + 4 + 4 + 8  # a chunk's content up to its records, compression ""
+_Record = TypeVar("_Record", Schema, Channel, Statistics, ChunkIndex, Metadata, MetadataIndex)
 
 
-class _Fields:
-    """Reads the fields of one record's content, [start, end) of `data`, in order: an
-    MCAP record's integers are little-endian, its strings and maps length-prefixed."""
+def _read(kind: type[_Record], data: Data, start: int, end: int) -> _Record:
+    """The record of this kind whose content is [start, end) of `data`, read by the mcap
+    library's record class: every field must lie inside the record."""
+    record: _Record = kind.read(ReadDataStream(_Content(data[start:end])))
+    return record
 
-    __slots__ = ("at", "data", "end")
 
-    def __init__(self, data: Data, start: int, end: int) -> None:
-        self.data, self.at, self.end = data, start, end
+class _Content(io.BytesIO):
+    """A record's content, whose fields must not run past its end (the mcap library's
+    `ReadDataStream` takes a short read for a whole one)."""
 
-    def skip(self, n: int) -> None:
-        if self.at + n > self.end:
+    def read(self, size: int | None = -1, /) -> bytes:
+        data = super().read(size)
+        if size is not None and 0 <= size != len(data):
             raise DamagedFileError("corrupt", "a record's field runs past the record's end")
-        self.at += n
-
-    def _unpack(self, form: str, n: int) -> int:
-        at = self.at
-        self.skip(n)
-        value: int = struct.unpack_from(form, self.data, at)[0]
-        return value
-
-    def fixed(self, layout: struct.Struct) -> tuple[int, ...]:
-        at = self.at
-        self.skip(layout.size)
-        values: tuple[int, ...] = layout.unpack_from(self.data, at)
-        return values
-
-    def u16(self) -> int:
-        return self._unpack("<H", 2)
-
-    def u32(self) -> int:
-        return self._unpack("<I", 4)
-
-    def u64(self) -> int:
-        return self._unpack("<Q", 8)
-
-    def string(self) -> str:
-        n, at = self.u32(), self.at
-        self.skip(n)
-        return str(self.data[at : at + n], "utf-8")
-
-    def u16_u64_map(self) -> dict[int, int]:
-        n, at = self.u32(), self.at
-        self.skip(n)
-        if n % 10:
-            raise DamagedFileError("corrupt", "a record's map has a partial entry")
-        return dict(struct.iter_unpack("<HQ", self.data[at : at + n]))
+        return data
 
 
 def _check_messages(data: bytes, rows: NDArray[np.int64]) -> Spans:

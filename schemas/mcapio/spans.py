@@ -10,11 +10,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from mcap.opcode import Opcode
 from numpy.typing import NDArray
 
 from knotlog.schemas.mcapio.damage import DamagedFileError
 
-OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x03, 0x04, 0x05
+# The mcap library's opcodes, as plain ints: compared once per record in `walk`'s loop.
+OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = (
+    int(op) for op in (Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE)
+)
 MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log/publish time
 Definition = Callable[[int, int, int, bytes], None]  # (opcode, start, end, records)
 
