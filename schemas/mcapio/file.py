@@ -10,7 +10,7 @@ payload offsets, from the chunk's message index when there is one: no message is
 parsed unless the caller asks for it. `messages` does it for a whole file at once: every
 chunk decompressed into one buffer, every wanted channel's message indexes checked in one
 go. Schema, channel, statistics, chunk index and metadata records are read by the mcap
-library's record classes (`mcap.records`, a record's fields held inside it); chunks,
+library's record classes (`mcap.records`); chunks,
 message indexes, the footer and the data end by `struct` and numpy, in place: a chunk is
 not copied, a message index is one array.
 """
@@ -26,6 +26,7 @@ from typing import TypeVar
 import numpy as np
 import zstandard
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile
 from mcap.opcode import Opcode
 from mcap.records import Channel, ChunkIndex, Metadata, MetadataIndex, Schema, Statistics
 from numpy.typing import NDArray
@@ -332,20 +333,14 @@ _Record = TypeVar("_Record", Schema, Channel, Statistics, ChunkIndex, Metadata, 
 
 def _read(kind: type[_Record], data: Data, start: int, end: int) -> _Record:
     """The record of this kind whose content is [start, end) of `data`, read by the mcap
-    library's record class: every field must lie inside the record."""
-    record: _Record = kind.read(ReadDataStream(_Content(data[start:end])))
+    library's record class. A field running past the record's end is a short read, then
+    a struct.error or EndOfFile at the next field; a short read as the last field is one
+    knotlog does not use (a schema's data, a metadata index's name)."""
+    try:
+        record: _Record = kind.read(ReadDataStream(io.BytesIO(data[start:end])))
+    except (struct.error, EndOfFile) as e:
+        raise DamagedFileError("corrupt", "a record's field runs past the record's end") from e
     return record
-
-
-class _Content(io.BytesIO):
-    """A record's content, whose fields must not run past its end (the mcap library's
-    `ReadDataStream` takes a short read for a whole one)."""
-
-    def read(self, size: int | None = -1, /) -> bytes:
-        data = super().read(size)
-        if size is not None and 0 <= size != len(data):
-            raise DamagedFileError("corrupt", "a record's field runs past the record's end")
-        return data
 
 
 def _check_messages(data: bytes, rows: NDArray[np.int64]) -> Spans:
