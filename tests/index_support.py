@@ -33,6 +33,18 @@ def copy_episodes(source: Path, target: Path, count: int | None = None) -> list[
     return out
 
 
+def not_knotlog_mcap() -> bytes:
+    """A valid MCAP file that is not a knotlog episode: one JSON message on /chatter."""
+    out = io.BytesIO()
+    writer = Writer(out)
+    writer.start()
+    schema = writer.register_schema("demo", "jsonschema", b"{}")
+    channel = writer.register_channel("/chatter", "json", schema)
+    writer.add_message(channel, log_time=1, data=b"{}", publish_time=1)
+    writer.finish()  # type: ignore[no-untyped-call]
+    return out.getvalue()
+
+
 def rewritten(
     data: bytes,
     *,

@@ -4,33 +4,19 @@ damage met while reading an opened file names the file; `step_of` places times i
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 import pytest
 from google.protobuf.message import DecodeError
-from index_support import knotlog, rewritten, rows
-from mcap.writer import Writer
+from index_support import knotlog, not_knotlog_mcap, rewritten, rows
 
 from knotlog.schemas.episode_columns import step_of
 from knotlog.schemas.episode_file import EpisodeFile, EpisodeFileError
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
-
-def _not_knotlog(_: bytes) -> bytes:
-    out = io.BytesIO()
-    writer = Writer(out)
-    writer.start()
-    schema = writer.register_schema("demo", "jsonschema", b"{}")
-    channel = writer.register_channel("/chatter", "json", schema)
-    writer.add_message(channel, log_time=1, data=b"{}", publish_time=1)
-    writer.finish()  # type: ignore[no-untyped-call]
-    return out.getvalue()
-
-
 CASES = {
-    "not_knotlog": _not_knotlog,
+    "not_knotlog": lambda _: not_knotlog_mcap(),
     "schema_version": lambda data: rewritten(data, metadata={"schema_version": "99"}),
     "empty": lambda _: b"",
     "not_mcap": lambda _: b"# notes, not a log\n" * 4,

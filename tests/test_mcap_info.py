@@ -9,7 +9,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pytest
-from mcap.writer import Writer
+from index_support import not_knotlog_mcap
 
 from knotlog import cli
 
@@ -101,13 +101,7 @@ def test_an_mcap_that_is_not_a_knotlog_episode_is_a_one_line_error(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     other = tmp_path / "other.mcap"
-    with open(other, "wb") as f:
-        writer = Writer(f)
-        writer.start()
-        schema = writer.register_schema("demo", "jsonschema", b"{}")
-        channel = writer.register_channel("/chatter", "json", schema)
-        writer.add_message(channel, log_time=1, data=b"{}", publish_time=1)
-        writer.finish()  # type: ignore[no-untyped-call]
+    other.write_bytes(not_knotlog_mcap())
     err = one_line_error(*info(capsys, other))
     assert err == (
         f"knotlog: {other}: MCAP file that is not a knotlog episode (no 'episode' metadata "
