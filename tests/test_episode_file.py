@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from google.protobuf.message import DecodeError
-from index_support import knotlog, not_knotlog_mcap, rewritten, rows
+from index_support import not_knotlog_mcap, rewritten, rows
+from knotlog_runner import knotlog
 
 from knotlog.schemas.episode_columns import step_of
 from knotlog.schemas.episode_file import EpisodeFile, EpisodeFileError
