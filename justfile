@@ -64,7 +64,7 @@ lint:
     {{venv}}/bin/ruff format --check knotlog core schemas recorder analysis tests bench
     {{venv}}/bin/mypy
 
-# Benchmarks: print side-by-side tables; those that write bench/results/ make docs/performance.md.
+# Benchmarks: print tables, write bench/results/*.json; bench.page makes docs/performance.md.
 # tests/test_bench_smoke.py runs each at a tiny size, so this recipe keeps working.
 bench:
     {{py}} -m bench.simulation

@@ -12,6 +12,7 @@ coordinates (analysis.learn.span), which give the same decisions. The large data
 synthetic steps; its rows are timed on a sample of their splits and scaled to all.
 `--db FILE` takes another featurised index for the default dataset's rows, and
 `--large-steps N` another size of synthetic data (the smoke test's, tests/test_bench_smoke.py).
+Writes bench/results/evaluate.json (`bench.results`; `--results DIR` writes there instead).
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from bench import results
+from bench.results import at_most, row
 from knotlog.analysis.evaluate import paper
 from knotlog.analysis.evaluate.fits import cross_folds
 from knotlog.analysis.evaluate.prepared import Prepared, prepare
@@ -62,10 +65,10 @@ def _fits_s(
     return time.perf_counter() - started
 
 
-def bench_default(db: Path) -> None:
+def bench_default(db: Path) -> list[results.Row]:
     if not db.is_file():
         print(f"{db} is missing: run `just demo` first; default-dataset rows skipped.\n")
-        return
+        return []
     data = dataset.load(db, ("tsc", "vfh"))
     started = time.perf_counter()
     sets = prepare(data, ("tsc", "vfh"))
@@ -98,6 +101,20 @@ def bench_default(db: Path) -> None:
                 f"{span_s / raw_s:.3f}"]))  # fmt: skip
     tsc = {r.protocol + f" C={r.C:g}": f"{100 * r.errors['tsc']:.1f}%" for r in rows}
     print(f"\n(TSC errors: {tsc})\n")
+    fit = f"one TSC fit + prediction (90-10, C = 0.01), mean of {BASELINE_SPLITS}"
+    return [
+        row("default dataset: steps", data.n_steps, "steps"),
+        row("default dataset: fits of the full protocol", n_fits, "fits"),
+        row("span coordinates of both sets (once)", prepare_s, "s"),
+        row("full protocol (5 rows x 2 sets)", protocol_s, "s"),
+        at_most("full protocol with span coordinates", prepare_s + protocol_s, TARGET_S, "s"),
+        row("fit on the raw features (baseline)", 1e3 * raw_s / len(splits), "ms",
+            what=f"{fit}, 39,600 values, LIBSVM linear kernel"),
+        row("fit on span coordinates", per_fit_ms, "ms",
+            what=f"{fit}, {width} values, Gram to LIBSVM"),
+        row("fit on span coordinates / on raw features", span_s / raw_s, "ratio"),
+        *(row(f"TSC error, {r.protocol} C={r.C:g}", r.errors["tsc"], "share") for r in rows),
+    ]  # fmt: skip
 
 
 def _synthetic(n: int, seed: int) -> tuple[dict[str, Prepared], NDArray[np.str_]]:
@@ -120,7 +137,7 @@ def _synthetic(n: int, seed: int) -> tuple[dict[str, Prepared], NDArray[np.str_]
     return sets, y
 
 
-def bench_large(*, synthetic: bool, n_synthetic: int) -> None:
+def bench_large(*, synthetic: bool, n_synthetic: int) -> list[results.Row]:
     started = time.perf_counter()
     if STUDY_DB.is_file() and not synthetic:
         data = dataset.load(STUDY_DB, ("tsc", "vfh"))
@@ -139,6 +156,10 @@ def bench_large(*, synthetic: bool, n_synthetic: int) -> None:
     print(_row(["part", "fits", "seconds", "how"]))
     print(_row(["---", "---:", "---:", "---"]))
     print(_row(["load or synthesise + span coordinates", "", f"{prepare_s:.1f}", "measured"]))
+    out = [
+        row("large dataset: steps", n, "steps", what=what),
+        row("large dataset: load or synthesise + span coordinates", prepare_s, "s"),
+    ]
     total = prepare_s
     for C in PAPER_90_10_C:
         timed = ninety_ten[:NINETY_TEN_SAMPLE]
@@ -146,13 +167,19 @@ def bench_large(*, synthetic: bool, n_synthetic: int) -> None:
         total += seconds
         print(_row([f"90-10, C = {C:g}", f"{2 * len(ninety_ten)}", f"{seconds:.0f}",
                     f"{2 * len(timed)} fits timed, scaled"]))  # fmt: skip
+        how = f"{2 * len(ninety_ten)} fits, {2 * len(timed)} timed, scaled"
+        out.append(row(f"large dataset: 90-10, C = {C:g}", seconds, "s", what=how))
     for C in PAPER_LOOCV_C:
         seconds = sum(_fits_s(sets[k], y, sample, C) for k in sets) * n / n_loocv
         total += seconds
         print(_row([f"LOOCV, C = {C:g}", f"{2 * n:,}", f"{seconds:.0f}",
                     f"{2 * n_loocv} folds timed, scaled"]))  # fmt: skip
+        how = f"{2 * n:,} fits, {2 * n_loocv} timed, scaled"
+        out.append(row(f"large dataset: LOOCV, C = {C:g}", seconds, "s", what=how))
     print(_row(["full protocol", "", f"{total:.0f}", f"{total / 60:.1f} min"]))
     print()
+    out.append(row("large dataset: full protocol, estimated", total, "s"))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -177,14 +204,16 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help=f"synthetic steps (default: {LARGE_STEPS:,})",
     )
+    results.add_option(parser)
     args = parser.parse_args(argv)
     if args.large_steps < 10:
         parser.error(
             f"--large-steps must be at least 10 (one 90-10 test step), got {args.large_steps}"
         )
-    bench_default(args.db)
+    rows = bench_default(args.db)
     if not args.skip_large:
-        bench_large(synthetic=args.synthetic, n_synthetic=args.large_steps)
+        rows += bench_large(synthetic=args.synthetic, n_synthetic=args.large_steps)
+    results.report("evaluate", rows, prog=parser.prog, args=args)
     return 0
 
 

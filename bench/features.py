@@ -11,8 +11,9 @@ temporary folder, copied to 12 files (36 steps at most), indexed with and withou
 `--clouds`; each case is a fresh index's features computed by one `knotlog features`
 process, timed whole (start-up and imports included) and as the command reports it
 (loading, computing and writing), then a second run that finds nothing to compute.
-`--steps`, `--repeats`, `--points`, `--source`, `--files` and `--cases` shrink it for the
-smoke test (tests/test_bench_smoke.py).
+Writes bench/results/features.json (`bench.results`; `--results DIR` writes there
+instead). `--steps`, `--repeats`, `--points`, `--source`, `--files` and `--cases` shrink
+it for the smoke test (tests/test_bench_smoke.py).
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import results
+from bench.results import at_most, row
 from knotlog.analysis.features import (
     TrajectoryOnly,
     TrajectoryShapeContext,
@@ -47,6 +50,7 @@ COMMAND_FILES = 12
 N_STEPS = 40
 REPEATS = 5
 VFH_POINTS = 50_000
+VFH_ATOL = 1e-3  # our bins against PCL's (float32 sums in another order)
 
 
 def _median_s(run: Callable[[], object], repeats: int) -> float:
@@ -69,7 +73,7 @@ def _row(cells: list[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def bench_steps(n_steps: int, repeats: int) -> None:
+def bench_steps(n_steps: int, repeats: int) -> list[results.Row]:
     print(
         "Features per step (1,000-point cloud, both grippers, "
         f"median of {repeats} runs of {n_steps} steps)\n"
@@ -83,14 +87,23 @@ def bench_steps(n_steps: int, repeats: int) -> None:
         ("VFH baseline (normals + VFH + trajectory)", VFHBaseline(), ""),
         ("trajectory only", TrajectoryOnly(), ""),
     ]
+    rows: list[results.Row] = []
     for name, estimator, target in cases:
         ms = per_step_ms(estimator, n_steps, repeats)
         verdict = f"{target} ({'met' if ms <= TSC_TARGET_MS else 'MISSED'})" if target else ""
         print(_row([name, f"{estimator.n_features_out_:,}", f"{ms:.2f}", verdict]))
+        what = f"{estimator.n_features_out_:,} values, median of {repeats} runs of {n_steps} steps"
+        quantity = f"features per step: {name}"
+        rows.append(
+            at_most(quantity, ms, TSC_TARGET_MS, "ms/step", what=what)
+            if target
+            else row(quantity, ms, "ms/step", what=what)
+        )
     print()
+    return rows
 
 
-def bench_vfh(n_points: int, repeats: int) -> None:
+def bench_vfh(n_points: int, repeats: int) -> list[results.Row]:
     cloud = rope_cloud(np.random.default_rng(0), n_points)
     camera = np.zeros(3)  # PCL's tool always uses the viewpoint (0, 0, 0)
     normals = estimate_normals(cloud, 0.012, camera).astype(np.float32)
@@ -98,13 +111,21 @@ def bench_vfh(n_points: int, repeats: int) -> None:
     print(f"VFH on the same {n_points:,}-point cloud (median of {repeats})\n")
     print(_row(["implementation", "ms", "PCL process / this"]))
     print(_row(["---", "---:", "---:"]))
+    what = f"{n_points:,} points, median of {repeats}"
+    rows = [row("vfh (numpy, in process)", 1e3 * ours_s, "ms", what=what)]
     if vfh_tool() is None:
         print(_row(["knotlog.analysis.features.vfh (numpy)", f"{1e3 * ours_s:.1f}", "-"]))
         print("\npcl_vfh_estimation is not installed (Debian pcl-tools): no comparison.")
-        return
+        return rows
     runs = [pcl_vfh(cloud, normals) for _ in range(repeats)]
     pcl_s = statistics.median(run.wall_s for run in runs)
-    equal = np.allclose(runs[0].values, vfh(cloud, normals, camera), rtol=0, atol=1e-3)
+    difference = float(np.max(np.abs(runs[0].values - vfh(cloud, normals, camera))))
+    equal = difference <= VFH_ATOL
+    rows += [
+        row("pcl_vfh_estimation, whole process", 1e3 * pcl_s, "ms", what=what),
+        at_most("vfh / PCL's whole process", ours_s / pcl_s, 1.0, what="not slower than PCL"),
+        at_most("largest bin difference from PCL's", difference, VFH_ATOL, ""),
+    ]
     print(
         _row(["knotlog.analysis.features.vfh (numpy, in process)", f"{1e3 * ours_s:.1f}", "1.00"])
     )
@@ -115,8 +136,10 @@ def bench_vfh(n_points: int, repeats: int) -> None:
         compute_ms = statistics.median(computes)
         print(_row(["  of which PCL's compute (its own report)", f"{compute_ms:.1f}",
                     f"{compute_ms / (1e3 * ours_s):.2f}"]))  # fmt: skip
+        rows.append(row("PCL's compute (its own report)", compute_ms, "ms"))
     print(f"\nbins equal to PCL's (atol 1e-3): {equal}; target: not slower than PCL's process: "
           f"{'met' if ours_s <= pcl_s else 'MISSED'}")  # fmt: skip
+    return rows
 
 
 def _knotlog(*args: str) -> str:
@@ -138,7 +161,7 @@ def _indexed(sources: list[Path], folder: Path, clouds: bool, n_files: int) -> P
     return folder / "index.duckdb"
 
 
-def bench_command(source: Path | None, n_files: int, n_cases: int | None) -> None:
+def bench_command(source: Path | None, n_files: int, n_cases: int | None) -> list[results.Row]:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         if source is None:
@@ -154,7 +177,8 @@ def bench_command(source: Path | None, n_files: int, n_cases: int | None) -> Non
             ("tsc,vfh,traj", 1, True),
         ][:n_cases]
         n_steps = 0
-        lines = []
+        lines: list[str] = []
+        rows: list[results.Row] = []
         for n, (kinds, workers, clouds) in enumerate(cases):
             db = _indexed(sources, root / f"case{n}", clouds, n_files)
             args = ("features", "--db", str(db), "--kind", kinds, "--workers", str(workers))
@@ -170,12 +194,19 @@ def bench_command(source: Path | None, n_files: int, n_cases: int | None) -> Non
             source = "index clouds table" if clouds else "MCAP files"
             cells = [kinds, str(workers), source, f"{wall_s:.2f}", f"{n_steps / wall_s:.1f}"]
             lines.append(_row([*cells, reported, f"{again_s:.2f}"]))
+            case = f"knotlog features --kind {kinds} --workers {workers}, clouds from {source}"
+            rows.append(row(f"{case}: steps/s, whole process", n_steps / wall_s, "1/s"))
+            if reported != "-":  # "-": nothing to compute
+                rows.append(row(f"{case}: steps/s, as reported", float(reported), "1/s"))
+            rows.append(row(f"{case}: re-run, 0 computed", again_s, "s"))
     print(f"`knotlog features` on {n_files} recorded episodes ({n_steps} steps)\n")
     print(_row(["--kind", "--workers", "clouds from", "process s", "steps/s (process)",
                 "steps/s (command)", "re-run s (0 computed)"]))  # fmt: skip
     print(_row(["---", "---:", "---", "---:", "---:", "---:", "---:"]))
     print("\n".join(lines))
     print()
+    what = f"{n_files} copies of {len(sources)} recorded episodes"
+    return [row("knotlog features: steps", n_steps, "steps", what=what), *rows]
 
 
 # Sizes, each a positive count: (option, default, what it counts); None: all of them.
@@ -196,14 +227,15 @@ def main(argv: list[str] | None = None) -> int:
                             help=f"{what} (default: {shown})")  # fmt: skip
     parser.add_argument("--source", type=Path, metavar="DIR",
                         help="episode files to copy (default: 3 recorded now)")  # fmt: skip
+    results.add_option(parser)
     args = parser.parse_args(argv)
     for option, _, _ in SIZES:
         value = getattr(args, option[2:])
         if value is not None and value <= 0:
             parser.error(f"{option} must be positive, got {value}")
-    bench_steps(args.steps, args.repeats)
-    bench_vfh(args.points, args.repeats)
-    bench_command(args.source, args.files, args.cases)
+    rows = bench_steps(args.steps, args.repeats) + bench_vfh(args.points, args.repeats)
+    rows += bench_command(args.source, args.files, args.cases)
+    results.report("features", rows, prog=parser.prog, args=args)
     return 0
 
 

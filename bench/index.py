@@ -9,8 +9,9 @@ protobuf (`mcap_protobuf`'s decoder), and `knotlog index` of the same files into
 database (no `--clouds`, one process). Reports episodes/s, MB/s, and index time / decode time (wall
 and CPU; target <= 0.2), the re-run over unchanged files, and the indexer's peak memory
 at 100 files and at N, each in a fresh process (max RSS, and tracemalloc's peak of
-Python allocations). Both sides' modules are imported before the timed runs. The smoke
-test runs it on three files (`--source DIR --files 3 --repeats 1`).
+Python allocations). Both sides' modules are imported before the timed runs. Writes
+bench/results/index.json (`bench.results`; `--results DIR` writes there instead). The
+smoke test runs it on three files (`--source DIR --files 3 --repeats 1`).
 """
 
 from __future__ import annotations
@@ -25,11 +26,16 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from dataclasses import dataclass
 from pathlib import Path
 from statistics import median
 
 from rich.console import Console
 from rich.table import Table
+
+from bench import results
+from bench.results import at_most, row
+from bench.table import figures
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_RATIO = 0.2
@@ -124,6 +130,106 @@ def memory(folder: Path) -> dict[str, float]:
     return result
 
 
+Clock = tuple[float, float]  # (wall s, CPU s), as `_since` measures
+
+
+@dataclass(frozen=True)
+class Measured:
+    """One run's measurements: per repeat for decode and index, once for the others,
+    and the peak memory (`memory`'s figures) at 100 files and at all of them."""
+
+    files: int
+    size: int
+    sources: int
+    workers: int
+    messages: int
+    decode: list[Clock]
+    indexed: list[Clock]
+    rerun: Clock
+    file_order: Clock
+    two_workers: Clock
+    memory: list[tuple[int, dict[str, float]]]
+
+    @property
+    def decode_median(self) -> Clock:
+        return median(w for w, _ in self.decode), median(c for _, c in self.decode)
+
+    @property
+    def index_median(self) -> Clock:
+        return median(w for w, _ in self.indexed), median(c for _, c in self.indexed)
+
+
+def report(m: Measured) -> Table:
+    table = figures(
+        f"knotlog index: {m.files} files ({m.size / 1e6:.0f} MB), copies of "
+        f"{m.sources} recorded episodes, --workers {m.workers}"
+    )
+    (dec_wall, dec_cpu), (ix_wall, ix_cpu) = m.decode_median, m.index_median
+    table.add_row(
+        "decode every message, wall s",
+        f"{dec_wall:.2f}",
+        f"{m.messages} messages; runs " + ", ".join(f"{w:.1f}" for w, _ in m.decode),
+    )
+    table.add_row(
+        "knotlog index, wall s",
+        f"{ix_wall:.2f}",
+        "runs " + ", ".join(f"{w:.1f}" for w, _ in m.indexed),
+    )
+    table.add_row("index: episodes/s", f"{m.files / ix_wall:.0f}", "wall")
+    table.add_row("index: MB/s", f"{m.size / 1e6 / ix_wall:.0f}", "wall")
+    for name, ratio in (("wall", ix_wall / dec_wall), ("CPU", ix_cpu / dec_cpu)):
+        verdict = "meets" if ratio <= TARGET_RATIO else "MISSES"
+        table.add_row(
+            f"index / decode, {name} time", f"{ratio:.3f}", f"{verdict} target <= {TARGET_RATIO}"
+        )
+    table.add_row(
+        "decode every message in file order, wall s",
+        f"{m.file_order[0]:.2f}",
+        f"index / this: {ix_wall / m.file_order[0]:.3f} (log_time_order=False)",
+    )
+    table.add_row(
+        "knotlog index --workers 2, wall s",
+        f"{m.two_workers[0]:.2f}",
+        f"index / decode: {m.two_workers[0] / dec_wall:.3f} (2 processes read files)",
+    )
+    table.add_row(
+        "re-run, all unchanged: wall s", f"{m.rerun[0]:.2f}", "reads and hashes every file"
+    )
+    for n, mem in m.memory:
+        table.add_row(
+            f"peak memory at {n} files, MB",
+            f"{mem['rss_mb']:.0f}",
+            f"max RSS; Python allocations peak {mem['python_peak_mb']:.1f} MB",
+        )
+    return table
+
+
+def result_rows(m: Measured) -> list[results.Row]:
+    """The table's figures, machine-readable."""
+    (dec_wall, dec_cpu), (ix_wall, ix_cpu) = m.decode_median, m.index_median
+    runs = f"median of {len(m.indexed)}"
+    rows = [
+        row("files", m.files, "files", what=f"copies of {m.sources} recorded episodes"),
+        row("size", m.size / 1e6, "MB"),
+        row("messages", m.messages, "messages"),
+        row("decode every message, wall time", dec_wall, "s", what=f"mcap + protobuf, {runs}"),
+        row(f"knotlog index --workers {m.workers}, wall time", ix_wall, "s", what=runs),
+        row("index: episodes per second", m.files / ix_wall, "1/s"),
+        row("index: throughput", m.size / 1e6 / ix_wall, "MB/s"),
+        at_most("index / decode, wall time", ix_wall / dec_wall, TARGET_RATIO),
+        at_most("index / decode, CPU time", ix_cpu / dec_cpu, TARGET_RATIO),
+        row("index / decode in file order, wall time", ix_wall / m.file_order[0], "ratio",
+            what="log_time_order=False"),
+        row("index --workers 2 / decode, wall time", m.two_workers[0] / dec_wall, "ratio"),
+        row("re-run, all unchanged, wall time", m.rerun[0], "s",
+            what="reads and hashes every file"),
+    ]  # fmt: skip
+    for n, mem in m.memory:
+        rows.append(row(f"peak memory at {n} files", mem["rss_mb"], "MB", what="max RSS"))
+        rows.append(row(f"Python allocations peak at {n} files", mem["python_peak_mb"], "MB"))
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.index", description=__doc__)
     parser.add_argument("--files", type=int, default=1000, metavar="N", help="default: 1000")
@@ -131,6 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=2, metavar="R", help="default: 2")
     parser.add_argument("--workers", type=int, default=1, metavar="K", help="default: 1")
     parser.add_argument("--child-memory", type=Path, help=argparse.SUPPRESS)
+    results.add_option(parser)
     args = parser.parse_args(argv)
     if args.child_memory is not None:
         child_memory(args.child_memory)
@@ -167,50 +274,21 @@ def main(argv: list[str] | None = None) -> int:
         mem_small, mem_large = memory(work / "hundred"), memory(work / "many")
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    table = Table(
-        title=f"knotlog index: {len(files)} files ({size / 1e6:.0f} MB), copies of "
-        f"{len(sources)} recorded episodes, --workers {args.workers}"
+    measured = Measured(
+        files=len(files),
+        size=size,
+        sources=len(sources),
+        workers=args.workers,
+        messages=messages,
+        decode=decode,
+        indexed=indexed,
+        rerun=rerun,
+        file_order=file_order,
+        two_workers=two_workers,
+        memory=[(small, mem_small), (len(files), mem_large)],
     )
-    table.add_column("quantity")
-    table.add_column("value", justify="right")
-    table.add_column("note")
-    dec_wall, dec_cpu = median(w for w, _ in decode), median(c for _, c in decode)
-    ix_wall, ix_cpu = median(w for w, _ in indexed), median(c for _, c in indexed)
-    table.add_row(
-        "decode every message, wall s",
-        f"{dec_wall:.2f}",
-        f"{messages} messages; runs " + ", ".join(f"{w:.1f}" for w, _ in decode),
-    )
-    table.add_row(
-        "knotlog index, wall s",
-        f"{ix_wall:.2f}",
-        "runs " + ", ".join(f"{w:.1f}" for w, _ in indexed),
-    )
-    table.add_row("index: episodes/s", f"{len(files) / ix_wall:.0f}", "wall")
-    table.add_row("index: MB/s", f"{size / 1e6 / ix_wall:.0f}", "wall")
-    for name, ratio in (("wall", ix_wall / dec_wall), ("CPU", ix_cpu / dec_cpu)):
-        verdict = "meets" if ratio <= TARGET_RATIO else "MISSES"
-        table.add_row(
-            f"index / decode, {name} time", f"{ratio:.3f}", f"{verdict} target <= {TARGET_RATIO}"
-        )
-    table.add_row(
-        "decode every message in file order, wall s",
-        f"{file_order[0]:.2f}",
-        f"index / this: {ix_wall / file_order[0]:.3f} (log_time_order=False)",
-    )
-    table.add_row(
-        "knotlog index --workers 2, wall s",
-        f"{two_workers[0]:.2f}",
-        f"index / decode: {two_workers[0] / dec_wall:.3f} (2 processes read files)",
-    )
-    table.add_row("re-run, all unchanged: wall s", f"{rerun[0]:.2f}", "reads and hashes every file")
-    for n, mem in ((small, mem_small), (len(files), mem_large)):
-        table.add_row(
-            f"peak memory at {n} files, MB",
-            f"{mem['rss_mb']:.0f}",
-            f"max RSS; Python allocations peak {mem['python_peak_mb']:.1f} MB",
-        )
-    Console(width=120).print(table)
+    Console(width=120).print(report(measured))
+    results.report("index", result_rows(measured), prog=parser.prog, args=args)
     return 0
 
 

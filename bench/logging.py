@@ -4,7 +4,8 @@ Runs `knotlog simulate` and `knotlog record --workers 1` on the same seed and st
 target side by side, alternating them `--repeats` times (the machine's load drifts),
 and reports wall times, their ratio (target <= 1.10) and the MB/s written. Then times
 the writer alone, in-process, on one episode's steps kept in memory: per step, and MB/s,
-with and without images. `--max-steps N` cuts every episode after N steps (the smoke
+with and without images. Writes bench/results/logging.json (`bench.results`; `--results
+DIR` writes there instead). `--max-steps N` cuts every episode after N steps (the smoke
 test's tiny size, tests/test_bench_smoke.py).
 """
 
@@ -21,6 +22,10 @@ from statistics import median
 
 from rich.console import Console
 from rich.table import Table
+
+from bench import results
+from bench.results import at_most, row
+from bench.table import figures
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_RATIO = 1.10
@@ -93,10 +98,7 @@ def report(
 ) -> Table:
     sim_s, rec_s = median(simulate), median(record)
     ratio = rec_s / sim_s
-    table = Table(title=f"logging overhead: {steps} steps, `simulate` vs `record --workers 1`")
-    table.add_column("quantity")
-    table.add_column("value", justify="right")
-    table.add_column("note")
+    table = figures(f"logging overhead: {steps} steps, `simulate` vs `record --workers 1`")
     runs = ", ".join(f"{s:.1f}" for s in simulate)
     table.add_row("simulate, wall s (median)", f"{sim_s:.2f}", f"runs: {runs}")
     runs = ", ".join(f"{s:.1f}" for s in record)
@@ -126,12 +128,44 @@ def report(
     return table
 
 
+def result_rows(
+    steps: int,
+    simulate: list[float],
+    record: list[float],
+    size: int,
+    writer: list[tuple[str, int, float, int]],
+) -> list[results.Row]:
+    """The table's figures, machine-readable."""
+    sim_s, rec_s = median(simulate), median(record)
+    (_, sim_steps, sim_seconds, _), *writer = writer
+    runs = f"median of {len(record)}"
+    rows = [
+        row("steps", steps, "steps", what="the step target of both commands"),
+        row("simulate, wall time", sim_s, "s", what=runs),
+        row("record --workers 1, wall time", rec_s, "s", what=runs),
+        at_most("record / simulate, wall time", rec_s / sim_s, TARGET_RATIO),
+        row("written", size / 1e6, "MB", what="episode files, no images"),
+        row("written per second of record wall time", size / 1e6 / rec_s, "MB/s"),
+        row("in-process simulation", sim_seconds * 1e3 / max(sim_steps, 1), "ms/step"),
+    ]
+    for variant, n, seconds, n_bytes in writer:
+        rows += [
+            row(f"in-process 1 + writer / simulation, {variant}", 1 + seconds / sim_seconds,
+                "ratio", what="the overhead without process start-up and load noise"),
+            row(f"writer alone, {variant}", seconds * 1e3 / max(n, 1), "ms/step",
+                what="incl. fsync"),
+            row(f"writer alone, {variant}, throughput", n_bytes / 1e6 / seconds, "MB/s"),
+        ]  # fmt: skip
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.logging", description=__doc__)
     parser.add_argument("--steps", type=int, default=30, metavar="N", help="default: 30")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="default: 0")
     parser.add_argument("--repeats", type=int, default=3, metavar="R", help="default: 3")
     parser.add_argument("--max-steps", type=int, metavar="N", help="cut each episode after N")
+    results.add_option(parser)
     args = parser.parse_args(argv)
     if min(args.steps, args.repeats, 1 if args.max_steps is None else args.max_steps) <= 0:
         parser.error("--steps, --repeats and --max-steps must be positive")
@@ -144,6 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         shutil.rmtree(out, ignore_errors=True)
     Console().print(report(args.steps, simulate, record, size, writer))
+    rows = result_rows(args.steps, simulate, record, size, writer)
+    results.report("logging", rows, prog=parser.prog, args=args)
     return 0
 
 

@@ -1,6 +1,7 @@
 """Machine-readable benchmark results: `bench/results/<name>.json`, each with the machine,
 the versions and the date it was measured on, from which docs/performance.md is made
-(`python -m bench.page`). A benchmark calls `write(name, rows)` at its end."""
+(`python -m bench.page`). A benchmark takes `--results DIR` (`add_option`), builds its
+rows with `row` and `at_most` (a figure held to a target), and ends with `report`."""
 
 from __future__ import annotations
 
@@ -9,10 +10,13 @@ import json
 import os
 import platform
 import subprocess
+from argparse import ArgumentParser, Namespace
 from pathlib import Path
 from typing import Any
 
 RESULTS = Path(__file__).resolve().parent / "results"
+REPO = RESULTS.parent.parent
+Row = dict[str, Any]
 
 
 def machine() -> dict[str, Any]:
@@ -40,7 +44,7 @@ def commit() -> str:
     try:
         done = subprocess.run(
             ["git", "describe", "--always", "--dirty"],
-            cwd=RESULTS.parent.parent,
+            cwd=REPO,
             capture_output=True,
             text=True,
             check=True,
@@ -65,4 +69,57 @@ def write(name: str, rows: list[dict[str, Any]], *, command: str, folder: Path =
         "rows": rows,
     }
     path.write_text(json.dumps(record, indent=2) + "\n")
+    return path
+
+
+def row(quantity: str, value: float, unit: str, *, what: str | None = None) -> Row:
+    """One figure: `{"quantity", "value", "unit"}`, with `what` it measures when given."""
+    out: Row = {"quantity": quantity, "value": value, "unit": unit}
+    if what is not None:
+        out["what"] = what
+    return out
+
+
+def at_most(
+    quantity: str, value: float, limit: float, unit: str = "ratio", *, what: str | None = None
+) -> Row:
+    """A figure held to a target: `row` with `"target": "<= limit"` and whether it was met."""
+    if unit == "share":
+        shown = f"{limit:.0%}"
+    else:
+        shown = f"{limit:g}" if unit == "ratio" else f"{limit:g} {unit}"
+    return {**row(quantity, value, unit, what=what), "target": f"<= {shown}", "met": value <= limit}
+
+
+def add_option(parser: ArgumentParser) -> None:
+    """`--results DIR`: where `report` writes (a smoke run passes a scratch folder)."""
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=RESULTS,
+        metavar="DIR",
+        help="write <name>.json there (default: bench/results)",
+    )
+
+
+def command(prog: str, args: Namespace) -> str:
+    """The command line that measured: `prog` and every option that has a value, in the
+    parser's order (defaults included, so the sizes are on record), paths inside the
+    repository relative to it, and `--results` left out (it changes no figure)."""
+    words = [prog]
+    for dest, value in vars(args).items():
+        if dest == "results" or value is None or value is False:
+            continue
+        words.append("--" + dest.replace("_", "-"))
+        if isinstance(value, Path) and value.is_relative_to(REPO):
+            words.append(str(value.relative_to(REPO)))
+        elif value is not True:
+            words.append(str(value))
+    return " ".join(words)
+
+
+def report(name: str, rows: list[Row], *, prog: str, args: Namespace) -> Path:
+    """Write `rows` to `args.results/<name>.json` with the command line, and say where."""
+    path = write(name, rows, command=command(prog, args), folder=args.results)
+    print(f"results: {path}")
     return path

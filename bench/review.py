@@ -8,6 +8,7 @@ protobuf (`mcap_protobuf`'s decoder; the baseline), and writing its review recor
 closed), in this process. Then `knotlog review FILE --save OUT` as a user runs it, in a new
 process (Python start-up and imports included). Reports the median seconds of each
 (target: the .rrd in <= 2 s), the ratio review / decode, and the file and .rrd sizes.
+Writes bench/results/review.json (`bench.results`; `--results DIR` writes there instead).
 """
 
 from __future__ import annotations
@@ -22,7 +23,10 @@ from pathlib import Path
 from statistics import median
 
 from rich.console import Console
-from rich.table import Table
+
+from bench import results
+from bench.results import at_most, row
+from bench.table import figures
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_S = 2.0
@@ -86,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--source", type=Path, metavar="FILE", help="an episode file to review")
     parser.add_argument("--repeats", type=int, default=5, metavar="R", help="default: 5")
     parser.add_argument("--child-decode", type=Path, help=argparse.SUPPRESS)
+    results.add_option(parser)
     args = parser.parse_args(argv)
     if args.child_decode is not None:
         decode_everything(args.child_decode)
@@ -112,13 +117,11 @@ def main(argv: list[str] | None = None) -> int:
         size, rrd_size = source.stat().st_size, rrd.stat().st_size
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    table = Table(
-        title=f"knotlog review: one default episode ({steps} steps, {messages} messages, "
-        f"{size / 1e6:.2f} MB MCAP -> {rrd_size / 1e6:.2f} MB .rrd), median of {args.repeats}"
+    table = figures(
+        f"knotlog review: one default episode ({steps} steps, {messages} messages, "
+        f"{size / 1e6:.2f} MB MCAP -> {rrd_size / 1e6:.2f} MB .rrd), median of {args.repeats}",
+        value="seconds",
     )
-    table.add_column("quantity")
-    table.add_column("seconds", justify="right")
-    table.add_column("note")
     dec, rev, run, dec_run = median(decode), median(review), median(cli), median(decode_cli)
     table.add_row(
         "decode every message (mcap + protobuf)",
@@ -145,6 +148,21 @@ def main(argv: list[str] | None = None) -> int:
     if recorded_s is not None:
         table.add_row("recording the episode (setup)", f"{recorded_s:.1f}", "not part of review")
     Console(width=120).print(table)
+    runs = f"median of {args.repeats}"
+    new = f"new process, median of {len(cli)}"
+    rows = [
+        row("episode: steps", steps, "steps"),
+        row("episode: messages", messages, "messages"),
+        row("episode file", size / 1e6, "MB"),
+        row("its .rrd", rrd_size / 1e6, "MB"),
+        row("decode every message (mcap + protobuf)", dec, "s", what=f"baseline, {runs}"),
+        row("write its review .rrd, in process", rev, "s", what=runs),
+        row("review / decode, in process", rev / dec, "ratio"),
+        row("decode every message, new process", dec_run, "s", what=new),
+        at_most("knotlog review FILE --save OUT", run, TARGET_S, "s", what=new),
+        row("review / decode, new processes", run / dec_run, "ratio"),
+    ]
+    results.report("review", rows, prog=parser.prog, args=args)
     return 0
 
 

@@ -18,11 +18,13 @@ import importlib
 import sys
 import time
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import ParamSpec, TypeVar
 
 from rich.console import Console
 from rich.table import Table
+
+from bench import results
+from bench.results import at_most, row
 
 P = ParamSpec("P")
 R = TypeVar("R")
@@ -208,44 +210,33 @@ def mind_seconds(timers: Timers) -> float:
 
 def result_rows(
     steps: int, wall_s: float, timers: Timers, raw: tuple[int, float, float]
-) -> list[dict[str, object]]:
+) -> list[results.Row]:
     """The table's figures, machine-readable."""
     raw_ticks, raw_wall_s, raw_sim_s = raw
     other_s = wall_s - sum(timers.seconds.values())
-    rows: list[dict[str, object]] = [
-        {"quantity": "steps", "value": steps, "unit": "steps"},
-        {"quantity": "wall time", "value": wall_s, "unit": "s"},
-        {"quantity": "steps per second", "value": steps / wall_s, "unit": "1/s"},
-        {"quantity": "raw physics ticks per second", "value": raw_ticks / raw_wall_s},
-        {
-            "quantity": "episode sim s per wall s, against raw physics",
-            "value": timers.simulated_ns * 1e-9 / wall_s / (raw_sim_s / raw_wall_s),
-            "unit": "ratio",
-        },
-        {
-            "quantity": "ticks coasted",
-            "value": timers.coasted_ticks / max(timers.ticks + timers.coasted_ticks, 1),
-            "unit": "share",
-        },
+    rows = [
+        row("steps", steps, "steps"),
+        row("wall time", wall_s, "s"),
+        row("steps per second", steps / wall_s, "1/s"),
+        row("raw physics ticks per second", raw_ticks / raw_wall_s, "1/s"),
+        row(
+            "episode sim s per wall s, against raw physics",
+            timers.simulated_ns * 1e-9 / wall_s / (raw_sim_s / raw_wall_s),
+            "ratio",
+        ),
+        row(
+            "ticks coasted",
+            timers.coasted_ticks / max(timers.ticks + timers.coasted_ticks, 1),
+            "share",
+        ),
     ]
     for bucket, seconds in [*timers.seconds.items(), ("other", other_s)]:
         rows.append(
-            {
-                "quantity": f"time share: {bucket}",
-                "what": TIMED_NAMES[bucket],
-                "value": seconds / wall_s,
-                "unit": "share",
-            }
+            row(f"time share: {bucket}", seconds / wall_s, "share", what=TIMED_NAMES[bucket])
         )
     mind = mind_seconds(timers)
     rows.append(
-        {
-            "quantity": "perception + policy, share of a step",
-            "value": mind / wall_s,
-            "unit": "share",
-            "target": f"<= {POLICY_TARGET:.0%}",
-            "met": mind / wall_s <= POLICY_TARGET,
-        }
+        at_most("perception + policy, share of a step", mind / wall_s, POLICY_TARGET, "share")
     )
     return rows
 
@@ -257,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--raw-ticks", type=int, default=RAW_TICKS, metavar="N", help=f"default: {RAW_TICKS}"
     )
-    parser.add_argument("--results", type=Path, default=None, metavar="DIR")
+    results.add_option(parser)
     args = parser.parse_args(argv)
     for name in ("steps", "max_steps", "raw_ticks"):
         value = getattr(args, name)
@@ -276,17 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     if steps:
         projected = PROJECTED_STEPS * wall_s / steps
         console.print(f"{PROJECTED_STEPS} steps would take {projected:.0f} s")
-    from bench import results
-
     rows = result_rows(steps, wall_s, timers, raw)
-    command = f"python -m bench.simulation --steps {args.steps}"
-    if args.max_steps is not None:
-        command += f" --max-steps {args.max_steps}"
-    if args.raw_ticks != RAW_TICKS:
-        command += f" --raw-ticks {args.raw_ticks}"
-    folder = results.RESULTS if args.results is None else args.results
-    written = results.write("simulation", rows, command=command, folder=folder)
-    console.print(f"results: {written}")
+    results.report("simulation", rows, prog=parser.prog, args=args)
     return 0
 
 

@@ -9,6 +9,7 @@ table is.
 
 from __future__ import annotations
 
+import datetime
 import json
 import re
 import shutil
@@ -33,18 +34,31 @@ def tiny_arguments(module: str, recording: Path, scratch: Path) -> list[str]:
     results = ["--results", str(scratch / "results")]
     return {
         "bench.simulation": ["--steps", "1", "--max-steps", "1", "--raw-ticks", "24", *results],
-        "bench.logging": ["--steps", "1", "--max-steps", "1", "--repeats", "1"],
-        "bench.index": ["--source", str(recording), "--files", "3", "--repeats", "1"],
+        "bench.logging": ["--steps", "1", "--max-steps", "1", "--repeats", "1", *results],
+        "bench.index": ["--source", str(recording), "--files", "3", "--repeats", "1", *results],
         "bench.features": ["--steps", "4", "--repeats", "1", "--points", "2000"]
-        + ["--source", str(recording), "--files", "2", "--cases", "1"],
+        + ["--source", str(recording), "--files", "2", "--cases", "1", *results],
         "bench.evaluate": ["--db", str(scratch / "no-index.duckdb"), "--synthetic"]
-        + ["--large-steps", "40"],
-        "bench.review": ["--source", str(recording / "episode-0.mcap"), "--repeats", "1"],
+        + ["--large-steps", "40", *results],
+        "bench.review": ["--source", str(recording / "episode-0.mcap"), "--repeats", "1"] + results,
         "bench.page": [*results, "--page", str(scratch / "performance.md")],
     }[module]
 
 
-# What each benchmark prints when it has run to its end.
+FIELDS = {"quantity", "value", "unit", "what", "target", "met"}
+# Each benchmark's headline row in the smoke run, and whether it is held to a target
+# (bench.evaluate's is in the default-dataset rows, which need a featurised index).
+KEY_FIGURES = {
+    "bench.simulation": ("perception + policy, share of a step", True),
+    "bench.logging": ("record / simulate, wall time", True),
+    "bench.index": ("index / decode, CPU time", True),
+    "bench.features": ("features per step: TSC, defaults (T=10, 15x11x12)", True),
+    "bench.evaluate": ("large dataset: full protocol, estimated", False),
+    "bench.review": ("knotlog review FILE --save OUT", True),
+}
+
+# What each benchmark prints when it has run to its end (then each but bench.page says
+# where it wrote its results: "results: <path>").
 LAST_WORDS = {
     "bench.simulation": "results: ",
     "bench.logging": "record / simulate",
@@ -71,6 +85,32 @@ def full_size_results() -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in (REPO / "bench" / "results").glob("*.json")}
 
 
+def check_results(module: str, folder: Path) -> None:
+    """`module` wrote `folder/<name>.json`, and only that: its command line (without the
+    scratch folder), date, commit, machine and versions, and rows of figures, those with a
+    target saying whether it was met."""
+    name = module.removeprefix("bench.")
+    assert [p.name for p in folder.iterdir()] == [f"{name}.json"]
+    record = json.loads((folder / f"{name}.json").read_text())
+    assert record.keys() == {"benchmark", "command", "date", "commit", "machine", "rows"}
+    assert record["benchmark"] == name
+    assert record["command"].startswith(f"python -m {module} ")
+    assert "--results" not in record["command"]
+    assert datetime.datetime.fromisoformat(record["date"]).tzinfo is not None
+    assert record["commit"]
+    machine = {"cpu", "cores", "load_average_1min", "python", "numpy", "scipy", "blas"}
+    assert machine <= record["machine"].keys()
+    assert record["rows"], f"{module} wrote no figures"
+    for row in record["rows"]:
+        assert {"quantity", "value", "unit"} <= row.keys() <= FIELDS, row
+        assert isinstance(row["value"], int | float), row
+        assert ("target" in row) == ("met" in row), row
+        assert isinstance(row.get("met", False), bool), row
+    quantity, targeted = KEY_FIGURES[module]
+    (key,) = [row for row in record["rows"] if row["quantity"] == quantity]
+    assert ("target" in key) == targeted, key
+
+
 def test_the_smoke_run_covers_every_benchmark_of_just_bench() -> None:
     modules = just_bench_modules()
     assert modules, "no `-m bench.<name>` lines found in the justfile's bench recipe"
@@ -89,12 +129,13 @@ def test_each_benchmark_runs_to_its_end_at_a_tiny_size(
     assert done.returncode == 0, done.stderr[-3000:]
     assert LAST_WORDS[module] in done.stdout, done.stdout[-3000:]
     assert full_size_results() == before, "a smoke run wrote into bench/results"
+    if module != "bench.page":
+        check_results(module, tmp_path / "results")
     if module == "bench.simulation":
         record = json.loads((tmp_path / "results" / "simulation.json").read_text())
         assert record["command"] == (
             "python -m bench.simulation --steps 1 --max-steps 1 --raw-ticks 24"
         )
-        assert {"cpu", "cores", "python", "numpy"} <= record["machine"].keys()
         assert record["rows"][0] == {"quantity": "steps", "value": 1, "unit": "steps"}
     if module == "bench.page":
         text = (tmp_path / "performance.md").read_text()
