@@ -87,7 +87,7 @@ def at_most(
     if unit == "share":
         shown = f"{limit:.0%}"
     else:
-        shown = f"{limit:g}" if unit == "ratio" else f"{limit:g} {unit}"
+        shown = f"{limit:g} {unit}" if unit not in ("ratio", "") else f"{limit:g}"
     return {**row(quantity, value, unit, what=what), "target": f"<= {shown}", "met": value <= limit}
 
 
