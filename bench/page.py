@@ -29,6 +29,8 @@ def _value(row: dict[str, Any]) -> str:
     value, unit = row["value"], row.get("unit", "")
     if unit == "share":
         return f"{value:.1%}"
+    if unit == "ratio":
+        return f"{value:.3g}×"
     if isinstance(value, float):
         return f"{value:,.3g} {unit}".strip() if value < 100 else f"{value:,.0f} {unit}".strip()
     return f"{value:,} {unit}".strip()
