@@ -53,10 +53,6 @@ FEATURES_DDL = (
 )
 
 
-def _one_line(error: BaseException) -> str:
-    return " ".join(str(error).split())
-
-
 # -- the database -------------------------------------------------------------------------
 
 
@@ -64,16 +60,7 @@ def open_index(db_path: Path) -> duckdb.DuckDBPyConnection:
     """The index, opened for writing the features table; one-line errors otherwise."""
     if not db_path.is_file():
         raise KnotlogError(f"no index at {db_path}; make one with `knotlog index`")
-    try:
-        con = duckdb.connect(database.database_name(db_path))
-    except duckdb.IOException as e:
-        if "lock" in str(e).lower():
-            raise KnotlogError(
-                f"the index {db_path} is in use by another process; try again when it finishes"
-            ) from e
-        raise KnotlogError(f"cannot open the index {db_path}: {_one_line(e)}") from e
-    except duckdb.Error as e:
-        raise KnotlogError(f"cannot open the index {db_path}: {_one_line(e)}") from e
+    con = database.connect(db_path)
     names = {row[0] for row in con.execute("SELECT table_name FROM duckdb_tables()").fetchall()}
     missing = {"episodes", "steps", "trajectories"} - names
     if missing:
@@ -212,16 +199,13 @@ def write(con: duckdb.DuckDBPyConnection, rows: pa.Table) -> None:
     """Replace the (episode_id, step, kind) rows of `rows` with them, in one transaction."""
     if not rows.num_rows:
         return
-    con.register("new_features", rows)
-    try:
-        with database.transaction(con):
-            con.execute(
-                "DELETE FROM features WHERE (episode_id, step, kind) IN "
-                "(SELECT episode_id, step, kind FROM new_features)"
-            )
-            con.execute("INSERT INTO features SELECT * FROM new_features")
-    finally:
-        con.unregister("new_features")
+    database.replace_rows(
+        con,
+        "features",
+        rows,
+        delete_where="(episode_id, step, kind) IN "
+        f"(SELECT episode_id, step, kind FROM {database.INCOMING})",
+    )
 
 
 # -- computing ----------------------------------------------------------------------------
