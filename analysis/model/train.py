@@ -129,6 +129,31 @@ def out_of_fold_decisions(
     return values, known
 
 
+def _training_record(db_path: Path, data: dataset.Dataset, kind: str) -> dict[str, Any]:
+    """What a model file says of the steps it was trained on."""
+    return {
+        "db": str(db_path),
+        "n_steps": data.n_steps,
+        "n_episodes": len(set(data.episode_ids.tolist())),
+        "class_counts": data.class_counts(),
+        "dataset_content_hash": data.content_hash,
+        "training_set_hash": training_set_hash(data, kind),
+    }
+
+
+def _platt(
+    prepared: Prepared, yi: NDArray[np.int64], n_classes: int, C: float, *, folds: int, seed: int
+) -> tuple[NDArray[np.float64], list[int]]:
+    """Each class pair's Platt sigmoid, fitted on out-of-fold decision values of `C`
+    (none with fewer than two folds), and how many values each pair had."""
+    if folds >= 2:
+        values, known = out_of_fold_decisions(prepared, yi, n_classes, C, folds=folds, seed=seed)
+    else:
+        values = np.zeros((len(yi), len(ovo.pairs(n_classes))))
+        known = np.zeros(values.shape, np.bool_)
+    return ovo.calibrate(values, yi, known, n_classes), ovo.pair_counts(yi, known, n_classes)
+
+
 def train(
     db_path: Path,
     kind: str,
@@ -164,15 +189,7 @@ def train(
     coef, intercept = ovo.pairwise(svc)
     yi = ovo.class_index(classes, y.tolist())
     folds = inner_folds(y, settings)
-    if folds >= 2:
-        values, known = out_of_fold_decisions(
-            prepared, yi, len(classes), C, folds=folds, seed=settings.seed
-        )
-    else:
-        values = np.zeros((len(y), len(ovo.pairs(len(classes)))))
-        known = np.zeros(values.shape, np.bool_)
-    platt = ovo.calibrate(values, yi, known, len(classes))
-    per_pair = ovo.pair_counts(yi, known, len(classes))
+    platt, per_pair = _platt(prepared, yi, len(classes), C, folds=folds, seed=settings.seed)
     if min(per_pair) == 0:
         notes.append("some class pairs have no out-of-fold decision values: confidence 0.5 there")
     scale = np.asarray(pipe["scale"].scale_, np.float64)
@@ -197,14 +214,7 @@ def train(
             "samples_per_pair": per_pair,
             "coupling": "Wu, Lin and Weng 2004 (LIBSVM multiclass_probability)",
         },
-        training={
-            "db": str(db_path),
-            "n_steps": data.n_steps,
-            "n_episodes": len(set(data.episode_ids.tolist())),
-            "class_counts": counts,
-            "dataset_content_hash": data.content_hash,
-            "training_set_hash": training_set_hash(data, kind),
-        },
+        training=_training_record(db_path, data, kind),
         versions=versions(),
     )
     return Trained(
