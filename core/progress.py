@@ -15,7 +15,14 @@ from types import TracebackType
 from typing import Literal, TextIO
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    TaskID,
+    TextColumn,
+)
 
 ProgressMode = Literal["auto", "always", "never"]
 PROGRESS_MODES: tuple[ProgressMode, ...] = ("auto", "always", "never")
@@ -49,6 +56,26 @@ def same_terminal(a: TextIO, b: TextIO) -> bool:
         return False
 
 
+def transient_bar(
+    mode: ProgressMode, *columns: str | ProgressColumn, redirect_stdout: bool = False
+) -> Progress | None:
+    """A started bar on stderr that disappears when stopped, or None when `mode` shows
+    none (auto: only when stderr is a terminal). Lines written to stderr while it shows,
+    and to stdout with `redirect_stdout`, are printed above it."""
+    forced = mode == "always"
+    if not (forced or (mode == "auto" and is_terminal(sys.stderr))):
+        return None
+    progress = Progress(
+        *columns,
+        console=Console(file=sys.stderr, force_terminal=True if forced else None),
+        transient=True,
+        redirect_stdout=redirect_stdout,
+        redirect_stderr=True,
+    )
+    progress.start()
+    return progress
+
+
 class CountProgress:
     """A bar of items done and items/s on stderr, for `index` (files) and `features`
     (steps); lines written to stderr while it shows are printed above it."""
@@ -56,24 +83,19 @@ class CountProgress:
     def __init__(self, total: int, *, label: str, unit: str, mode: ProgressMode = "auto") -> None:
         self.total, self.done, self.label, self.unit = total, 0, label, unit
         self._started = time.perf_counter()
-        self._forced = mode == "always"
-        self._enabled = self._forced or (mode == "auto" and is_terminal(sys.stderr))
+        self._mode = mode
         self._progress: Progress | None = None
         self._task: TaskID | None = None
 
     def __enter__(self) -> CountProgress:
-        if self._enabled:
-            self._progress = Progress(
-                TextColumn(self.label),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn(self.unit + " · {task.fields[rate]}"),
-                console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
-                transient=True,
-                redirect_stderr=True,
-                redirect_stdout=False,
-            )
-            self._progress.start()
+        self._progress = transient_bar(
+            self._mode,
+            TextColumn(self.label),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn(self.unit + " · {task.fields[rate]}"),
+        )
+        if self._progress is not None:
             self._task = self._progress.add_task("", total=self.total, rate=self.rate())
         return self
 

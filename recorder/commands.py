@@ -53,12 +53,14 @@ TABLE_COLUMNS = (
 )
 
 
+_WIDTHS = [width for _, width, _ in TABLE_COLUMNS]
+_RIGHT = [i for i, (_, _, align) in enumerate(TABLE_COLUMNS) if align == ">"]
+
+
 def table_row(values: Sequence[object]) -> str:
     """One line of the table, its columns where the header's are."""
     cells = [_table_cell(value) for value in values]
-    widths = [width for _, width, _ in TABLE_COLUMNS]
-    right = [i for i, (_, _, align) in enumerate(TABLE_COLUMNS) if align == ">"]
-    (line,) = aligned([cells], right=right, min_widths=widths)
+    (line,) = aligned([cells], right=_RIGHT, min_widths=_WIDTHS)
     return line
 
 

@@ -11,10 +11,9 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TYPE_CHECKING
 
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn
 
-from knotlog.core.progress import ProgressMode, is_terminal, same_terminal
+from knotlog.core.progress import ProgressMode, same_terminal, transient_bar
 
 if TYPE_CHECKING:
     from knotlog.recorder.records import StepResult
@@ -102,26 +101,22 @@ class StepProgress:
     ) -> None:
         self.tally, self.total_episodes = tally, total_episodes
         self._total_steps, self._description = total_steps, description
-        self._enabled = mode == "always" or (mode == "auto" and is_terminal(sys.stderr))
-        self._forced = mode == "always"
+        self._mode = mode
         self._by_episodes = total_steps is None and total_episodes is not None
         self._progress: Progress | None = None
         self._task: TaskID | None = None
 
     def __enter__(self) -> StepProgress:
-        if not self._enabled:
-            return self
-        self._progress = Progress(
+        self._progress = transient_bar(
+            self._mode,
             TextColumn("{task.description}"),
             BarColumn(),
             MofNCompleteColumn(),
             TextColumn("{task.fields[detail]}"),
-            console=Console(file=sys.stderr, force_terminal=True if self._forced else None),
-            transient=True,
             redirect_stdout=same_terminal(sys.stdout, sys.stderr),
-            redirect_stderr=True,
         )
-        self._progress.start()
+        if self._progress is None:
+            return self
         total = self.total_episodes if self._by_episodes else self._total_steps
         self._task = self._progress.add_task(self._description, total=total, detail=self._detail())
         return self

@@ -123,7 +123,7 @@ class EpisodeFile:
         if file.statistics is None:
             for ref in file.chunks:
                 ref.message_indexes = None  # count every channel's messages by walking
-        by_topic = {channel.topic: channel for channel in file.channels.values()}
+        by_topic = _by_topic(file)
         names = [_name(t) for t in wanted]
         ids = {name: by_topic[name].id for name in names if name in by_topic}
         try:
@@ -172,10 +172,14 @@ def _name(topic: topics.Topic | str) -> str:
     return topic if isinstance(topic, str) else topic.name
 
 
+def _by_topic(file: McapFile) -> dict[str, ChannelInfo]:
+    return {channel.topic: channel for channel in file.channels.values()}
+
+
 def _checked_metadata(file: McapFile) -> dict[str, str]:
     """The `episode` metadata of a knotlog episode; `DamagedFileError` for any other file."""
     meta = file.metadata.get(topics.METADATA_NAME)
-    by_topic = {channel.topic: channel for channel in file.channels.values()}
+    by_topic = _by_topic(file)
     step_channel = by_topic.get(topics.STEP_RESULT.name)
     step_schema = step_channel.schema_name if step_channel is not None else None
     if meta is None or step_schema != topics.STEP_RESULT.schema:
@@ -204,13 +208,11 @@ def _checked_metadata(file: McapFile) -> dict[str, str]:
 
 def _unfinished(file: McapFile) -> str:
     """Why a file cut short is not a finished episode, and what is left of it."""
-    by_topic = {channel.topic: channel.id for channel in file.channels.values()}
+    channel = _by_topic(file).get(topics.STEP_RESULT.name)
     steps = 0
-    if topics.STEP_RESULT.name in by_topic:
+    if channel is not None:
         try:
-            steps = file.messages({by_topic[topics.STEP_RESULT.name]}).counts.get(
-                by_topic[topics.STEP_RESULT.name], 0
-            )
+            steps = file.messages({channel.id}).counts.get(channel.id, 0)
         except (DamagedFileError, ValueError, IndexError, struct.error):
             steps = 0
     noun = "step" if steps == 1 else "steps"

@@ -16,13 +16,29 @@ import pyarrow as pa
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.index import database
 
-DDL = (
-    "CREATE TABLE IF NOT EXISTS evaluations (dataset_hash VARCHAR NOT NULL, "
-    "settings_hash VARCHAR NOT NULL, settings VARCHAR NOT NULL, n_steps INTEGER NOT NULL, "
-    "section VARCHAR NOT NULL, protocol VARCHAR, C DOUBLE, feature_set VARCHAR NOT NULL, "
-    "params_hash VARCHAR, error DOUBLE NOT NULL, ci_low DOUBLE, ci_high DOUBLE, "
-    "max_category DOUBLE, evaluated_at TIMESTAMPTZ NOT NULL DEFAULT now())"
+# The columns written for each row: (name, Arrow type, DuckDB type), in the table's order;
+# `evaluated_at` follows, filled by DuckDB.
+_COLUMNS = (
+    ("dataset_hash", pa.string(), "VARCHAR NOT NULL"),
+    ("settings_hash", pa.string(), "VARCHAR NOT NULL"),
+    ("settings", pa.string(), "VARCHAR NOT NULL"),
+    ("n_steps", pa.int32(), "INTEGER NOT NULL"),
+    ("section", pa.string(), "VARCHAR NOT NULL"),
+    ("protocol", pa.string(), "VARCHAR"),
+    ("C", pa.float64(), "DOUBLE"),
+    ("feature_set", pa.string(), "VARCHAR NOT NULL"),
+    ("params_hash", pa.string(), "VARCHAR"),
+    ("error", pa.float64(), "DOUBLE NOT NULL"),
+    ("ci_low", pa.float64(), "DOUBLE"),
+    ("ci_high", pa.float64(), "DOUBLE"),
+    ("max_category", pa.float64(), "DOUBLE"),
 )
+DDL = (
+    "CREATE TABLE IF NOT EXISTS evaluations ("
+    + ", ".join(f"{name} {sql}" for name, _, sql in _COLUMNS)
+    + ", evaluated_at TIMESTAMPTZ NOT NULL DEFAULT now())"
+)
+ARROW_SCHEMA = pa.schema([(name, kind) for name, kind, _ in _COLUMNS])
 
 
 @dataclass(frozen=True)
@@ -44,23 +60,6 @@ class EvaluationRow:
     max_category: float
 
 
-ARROW_SCHEMA = pa.schema(
-    [
-        ("dataset_hash", pa.string()),
-        ("settings_hash", pa.string()),
-        ("settings", pa.string()),
-        ("n_steps", pa.int32()),
-        ("section", pa.string()),
-        ("protocol", pa.string()),
-        ("C", pa.float64()),
-        ("feature_set", pa.string()),
-        ("params_hash", pa.string()),
-        ("error", pa.float64()),
-        ("ci_low", pa.float64()),
-        ("ci_high", pa.float64()),
-        ("max_category", pa.float64()),
-    ]
-)
 assert ARROW_SCHEMA.names == [f.name for f in fields(EvaluationRow)]
 
 
