@@ -220,7 +220,7 @@ def test_the_installed_distribution_has_one_top_level_package_knotlog() -> None:
 def test_the_knotlog_program_starts_without_loading_the_simulator_or_the_learners() -> None:
     """`knotlog --help` stays fast: pybullet, open3d, scikit-learn, DuckDB and rerun load
     when a command that needs them runs."""
-    heavy = ("pybullet", "open3d", "sklearn", "duckdb", "rerun", "scipy", "matplotlib")
+    heavy = ("pybullet", "open3d", "sklearn", "duckdb", "rerun", "scipy", "matplotlib", "ray")
     code = (
         "import sys; from knotlog.cli import build_parser; build_parser(); "
         f"print(' '.join(m for m in {heavy!r} if m in sys.modules))"
