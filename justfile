@@ -33,11 +33,25 @@ demo:
 
 # A larger study: ~3,000 steps into logs/study (about 80 minutes on 2 cores), indexed,
 # featurised and evaluated with nested cross-validation and the curves (logs/study/report).
-study steps="3000":
-    {{py}} -m knotlog record --out logs/study --steps {{steps}} --seed 1 --workers 2 --resume
+# `just study 1500`: fewer steps. `just study ray=ADDRESS`: record, features and evaluate
+# run as Ray tasks on the cluster at ADDRESS (`auto`: the one `ray start` made here;
+# `local`: a Ray instance started for each command; see docs/scaling.md).
+study *ARGS:
+    #!/usr/bin/env bash
+    set -euo pipefail
+    steps=3000 ray=() workers=(--workers 2)
+    for arg in {{ARGS}}; do
+        case "$arg" in
+            ray=?*) ray=(--ray "${arg#ray=}") workers=() ;;
+            steps=?*) steps=${arg#steps=} ;;
+            *[!0-9]* | "") echo "just study: expected STEPS or ray=ADDRESS, got '$arg'" >&2; exit 2 ;;
+            *) steps=$arg ;;
+        esac
+    done
+    {{py}} -m knotlog record --out logs/study --steps "$steps" --seed 1 --resume "${workers[@]}" "${ray[@]}"
     {{py}} -m knotlog index logs/study
-    {{py}} -m knotlog features --db logs/study/index.duckdb --kind tsc,vfh,traj --workers 2
-    {{py}} -m knotlog evaluate --db logs/study/index.duckdb --features tsc,vfh,traj --protocol nested --out logs/study/report --workers 2
+    {{py}} -m knotlog features --db logs/study/index.duckdb --kind tsc,vfh,traj "${workers[@]}" "${ray[@]}"
+    {{py}} -m knotlog evaluate --db logs/study/index.duckdb --features tsc,vfh,traj --protocol nested --out logs/study/report "${workers[@]}" "${ray[@]}"
 
 # Fast test suite (< 15 minutes).
 test *ARGS:

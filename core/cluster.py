@@ -23,7 +23,7 @@ from knotlog.core.cli import warn
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import one_line
 
-LOCAL = "local"  # `--ray` with no address: a Ray instance of this machine, for this run
+LOCAL = "local"  # `--ray` with no address (or this one): a Ray instance started for the run
 INSTALL_HINT = "pip install 'knotlog[ray]'"
 TASK_RETRIES = 3  # a task whose worker or node dies runs again, up to this many times
 WATCH_PERIOD_S = 1.0
@@ -38,9 +38,9 @@ def add_ray_argument(parser: argparse.ArgumentParser, *, work: str) -> None:
         default=None,
         metavar="ADDRESS",
         help=f"run {work} as Ray tasks on the cluster at ADDRESS, as ray.init takes it "
-        "(auto, HOST:PORT, ray://HOST:10001); with no ADDRESS, on a Ray instance started on "
-        f"this machine for the run (Ray is the extra {INSTALL_HINT}); results are the same "
-        "as with local workers",
+        f"(auto, HOST:PORT, ray://HOST:10001); with no ADDRESS or '{LOCAL}', on a Ray "
+        f"instance started on this machine for the run (Ray is the extra {INSTALL_HINT}); "
+        "results are the same as with local workers",
     )
 
 
