@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import socket
 import sys
 import time
 from collections.abc import Iterator
@@ -27,6 +28,7 @@ LOCAL = "local"  # `--ray` with no address (or this one): a Ray instance started
 INSTALL_HINT = "pip install 'knotlog[ray]'"
 TASK_RETRIES = 3  # a task whose worker or node dies runs again, up to this many times
 WATCH_PERIOD_S = 1.0
+CONNECT_TIMEOUT_S = 5.0  # for the TCP connection tried before ray.init
 
 
 def add_ray_argument(parser: argparse.ArgumentParser, *, work: str) -> None:
@@ -83,6 +85,7 @@ def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RayS
     else:
         options["address"] = address
     where = "a local Ray instance" if address == LOCAL else f"the Ray cluster at {address}"
+    _check_answers(address, where)
     try:
         ray.init(**options)
     except Exception as e:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
@@ -96,6 +99,21 @@ def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RayS
             yield RaySession(ray, address, cpus)
         finally:
             ray.shutdown()
+
+
+def _check_answers(address: str, where: str) -> None:
+    """`ray.init` retries an address nothing answers at for minutes (about 12 for
+    HOST:PORT, 30 s for ray://HOST:PORT): try a TCP connection there first. (`auto` and
+    LOCAL are for Ray to resolve; it says at once when there is nothing.)"""
+    host, sep, port = address.split("://", 1)[-1].rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except (OSError, OverflowError) as e:  # OverflowError: a port past 65535
+        why = "timed out" if isinstance(e, TimeoutError) else (getattr(e, "strerror", "") or e)
+        raise KnotlogError(f"--ray: cannot connect to {where}: {one_line(why)}") from None
 
 
 @contextmanager

@@ -4,7 +4,9 @@ what a user sees when Ray is missing or the address leads nowhere."""
 from __future__ import annotations
 
 import argparse
+import socket
 import sys
+import time
 
 import pytest
 
@@ -35,3 +37,19 @@ def test_a_failed_task_keeps_a_knotlog_message_and_names_other_errors() -> None:
     assert str(cluster.task_error(TaskError(KnotlogError("bad file x")))) == "bad file x"
     other = str(cluster.task_error(TaskError(ValueError("bad\nvalue"))))
     assert other == "a Ray task failed: ValueError: bad value"
+
+
+def test_an_address_nothing_answers_at_is_one_line_at_once() -> None:
+    with socket.socket() as closed:  # a port of this machine that nothing listens on
+        closed.bind(("127.0.0.1", 0))
+        port = closed.getsockname()[1]
+    for address in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+        start = time.monotonic()
+        with (
+            pytest.raises(
+                KnotlogError, match=rf"^--ray: cannot connect to the Ray cluster at {address}: "
+            ),
+            cluster.ray_session(address),
+        ):
+            pass
+        assert time.monotonic() - start < cluster.CONNECT_TIMEOUT_S
