@@ -31,8 +31,10 @@ WATCH_PERIOD_S = 1.0
 CONNECT_TIMEOUT_S = 5.0  # for the TCP connection tried before ray.init
 
 
-def add_ray_argument(parser: argparse.ArgumentParser, *, work: str) -> None:
-    """`--ray [ADDRESS]`: run `work` as Ray tasks (None when absent, LOCAL with no address)."""
+def add_ray_argument(parser: argparse._ActionsContainer, *, work: str) -> None:
+    """`--ray [ADDRESS]`: run `work` as Ray tasks (None when absent, LOCAL with no address).
+
+    `parser` may be a mutually exclusive group (`--workers K | --ray [ADDRESS]`)."""
     parser.add_argument(
         "--ray",
         nargs="?",
