@@ -13,6 +13,7 @@ from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING
 
 from knotlog.core.cli import Command, positive_int
+from knotlog.core.cluster import add_ray_argument
 from knotlog.core.progress import add_progress_argument
 from knotlog.core.text_table import aligned
 from knotlog.recorder.episode_options import (
@@ -126,13 +127,15 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"folder of the episode files (default: {DEFAULT_OUT})",
     )
     add_episode_arguments(parser)
-    parser.add_argument(
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument(
         "--workers",
         type=positive_int,
         default=1,
         metavar="K",
         help="worker processes, each recording whole episodes (default: 1)",
     )
+    add_ray_argument(where, work="the episodes, one task each, files written here")
     parser.add_argument(
         "--images", action="store_true", help="also log the camera's colour and depth images"
     )

@@ -13,6 +13,7 @@ from knotlog.core.terminal import one_line, printable
 from knotlog.core.text_table import aligned
 from knotlog.recorder.episode_options import episode_settings, step_target
 from knotlog.recorder.log import dataset, platform_info
+from knotlog.recorder.log.dispatch import EpisodePool, record_scheduled
 from knotlog.recorder.log.recording import EpisodeDone, RecordConfig
 from knotlog.recorder.log.schedule import Schedule
 from knotlog.recorder.progress import StepProgress, StepTally
@@ -28,6 +29,7 @@ from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult as Step
 from knotlog.schemas.topic_summaries import TopicSummary, topic_summaries
 
 if TYPE_CHECKING:
+    from knotlog.core.cluster import RaySession
     from knotlog.recorder.records import StepResult
 
 
@@ -52,18 +54,46 @@ def _outcome(message: StepResultMessage) -> StepResult:
 
 
 def record(args: argparse.Namespace) -> int:
-    from knotlog.recorder.log import workers
-
     out = Path(args.out)
     config = RecordConfig(out, args.seed, episode_settings(args), images=args.images)
-    steps = step_target(args)
+    if args.ray is None:
+        return _record(args, config, session=None)
+    from knotlog.core.cluster import ray_session
+
+    dataset.refuse(out, resume=args.resume, overwrite=args.overwrite)  # before Ray starts
+    with ray_session(args.ray) as session:
+        return _record(args, config, session=session)
+
+
+def _expected_metadata(config: RecordConfig, session: RaySession | None) -> dict[str, str]:
+    """The `episode` metadata this recording writes: `--resume` checks files against it."""
+    if session is not None:
+        from knotlog.recorder.log.ray_workers import worker_metadata
+
+        return worker_metadata(session, config)
+    from knotlog.recorder.log.recording import episode_header
+
+    with simulator_import():
+        return episode_header(config, 0).metadata()
+
+
+def _pool(config: RecordConfig, *, workers: int, session: RaySession | None) -> EpisodePool:
+    """`workers` local processes, or Ray tasks when `--ray` gave a session."""
+    if session is None:
+        from knotlog.recorder.log.workers import Pool
+
+        return Pool(config, workers)
+    from knotlog.recorder.log.ray_workers import RayPool
+
+    return RayPool(session, config)
+
+
+def _record(args: argparse.Namespace, config: RecordConfig, *, session: RaySession | None) -> int:
+    out, steps = config.out, step_target(args)
     dataset.prepare(out, resume=args.resume, overwrite=args.overwrite)
     results: dict[int, list[StepResult]] = {}
     if args.resume and dataset.episode_files(out):
-        from knotlog.recorder.log.recording import episode_header
-
-        with simulator_import():
-            expected = episode_header(config, 0).metadata()
+        expected = _expected_metadata(config, session)
         found = dataset.finished_episodes(out, base_seed=args.seed, expected_metadata=expected)
         results = {i: [_outcome(m) for m in found[i]] for i in found}
     schedule = Schedule(
@@ -97,9 +127,8 @@ def record(args: argparse.Namespace) -> int:
 
     try:
         with progress:
-            last = workers.record_all(
-                config, schedule, workers=args.workers, on_step=on_step, on_done=on_done
-            )
+            pool = _pool(config, workers=args.workers, session=session)
+            last = record_scheduled(schedule, pool, on_step=on_step, on_done=on_done)
     finally:
         dataset.remove_partials(out)  # an interrupted episode; complete files stay
     dataset.remove_beyond(out, base_seed=args.seed, last_index=last)

@@ -54,8 +54,9 @@ def remove_partials(out: Path) -> None:
             path.unlink()
 
 
-def prepare(out: Path, *, resume: bool, overwrite: bool) -> None:
-    """Create `out`, or refuse a non-empty one unless resuming or overwriting."""
+def refuse(out: Path, *, resume: bool, overwrite: bool) -> None:
+    """Refuse an `out` that is not a folder, or a non-empty one unless resuming or
+    overwriting (`prepare` checks the same; this writes nothing)."""
     if out.exists() and not out.is_dir():
         raise KnotlogError(f"--out {out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not (resume or overwrite):
@@ -63,6 +64,11 @@ def prepare(out: Path, *, resume: bool, overwrite: bool) -> None:
             f"--out {out} is not empty: pass --resume to complete its recording "
             "or --overwrite to replace its episode files"
         )
+
+
+def prepare(out: Path, *, resume: bool, overwrite: bool) -> None:
+    """Create `out`, or refuse a non-empty one unless resuming or overwriting."""
+    refuse(out, resume=resume, overwrite=overwrite)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:

@@ -1,5 +1,5 @@
 """Worker processes for `knotlog record`: each records whole episodes, one at a time,
-by index; the main process decides which (`Schedule`) and collects their events.
+by index; the main process decides which (`Schedule`, `dispatch`) and collects their events.
 
 Workers are spawned (not forked), so each builds its own pybullet world from nothing.
 They ignore SIGINT: Ctrl-C reaches the main process, which terminates them. An episode
@@ -13,19 +13,16 @@ import multiprocessing as mp
 import pickle
 import queue
 import signal
-import threading
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from multiprocessing.process import BaseProcess
 from multiprocessing.queues import Queue, SimpleQueue
-from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from knotlog.core.errors import KnotlogError
-from knotlog.recorder.log.schedule import Schedule
+from knotlog.recorder.log.dispatch import DoneEvent, StepEvent
 
 if TYPE_CHECKING:
-    from knotlog.recorder.log.recording import EpisodeDone, RecordConfig
+    from knotlog.recorder.log.recording import RecordConfig
     from knotlog.recorder.records import StepResult
 
 STEP, DONE, FAILED = "step", "done", "failed"
@@ -109,11 +106,20 @@ class Pool:
     def has_room(self) -> bool:
         return len(self.workers) < self.size or any(w.index is None for w in self.workers)
 
+    def start(self, index: int) -> None:
+        worker = self.idle()
+        assert worker is not None
+        worker.index = index
+        worker.tasks.put(index)
+
     def busy(self) -> list[_Worker]:
         return [w for w in self.workers if w.index is not None]
 
-    def event(self) -> tuple[str, int, int | None, Any] | None:
-        """The next event, or None after POLL_S; raises if a busy worker died."""
+    def running(self) -> bool:
+        return bool(self.busy())
+
+    def event(self) -> StepEvent | DoneEvent | None:
+        """The next event, or None after POLL_S; raises if a worker failed or died."""
         try:
             kind, worker_id, index, payload = self.events.get(timeout=POLL_S)
         except queue.Empty:
@@ -124,7 +130,13 @@ class Pool:
                         f"the worker recording episode index {worker.index} died (exit code {code})"
                     ) from None
             return None
-        return kind, worker_id, index, payload
+        if kind == FAILED:
+            what = "a worker" if index is None else f"episode index {index}"
+            raise KnotlogError(f"{what} failed: {payload}")
+        if kind == STEP:
+            return StepEvent(index, payload)
+        self.workers[worker_id].index = None
+        return DoneEvent(payload)
 
     def stop(self) -> None:
         """Terminate busy workers, let idle ones exit, and wait for all of them."""
@@ -142,59 +154,3 @@ class Pool:
         self.workers.clear()
         self.events.close()
         self.events.cancel_join_thread()
-
-
-def record_all(
-    config: RecordConfig,
-    schedule: Schedule,
-    *,
-    workers: int,
-    on_step: Callable[[int, StepResult], None],
-    on_done: Callable[[EpisodeDone], None],
-) -> int:
-    """Record episodes until `schedule` settles; return its last index (-1 when empty).
-
-    Episodes started speculatively past that index are stopped; their files stay (the
-    caller deletes them), as do the `.partial` files of any interrupted episode."""
-    with _interrupt_on_sigterm(), Pool(config, workers) as pool:
-        while (last := schedule.last_index()) is None:
-            while pool.has_room() and (index := schedule.next_index()) is not None:
-                worker = pool.idle()
-                assert worker is not None
-                worker.index = index
-                worker.tasks.put(index)
-            if not pool.busy():
-                raise RuntimeError("schedule is stuck: nothing running and nothing settled")
-            event = pool.event()
-            if event is None:
-                continue
-            kind, worker_id, index, payload = event
-            if kind == FAILED:
-                what = "a worker" if index is None else f"episode index {index}"
-                raise KnotlogError(f"{what} failed: {payload}")
-            assert index is not None
-            if kind == STEP:
-                schedule.step(index)
-                on_step(index, payload)
-            elif kind == DONE:
-                pool.workers[worker_id].index = None
-                schedule.finish(index, payload.steps)
-                on_done(payload)
-        return last
-
-
-@contextlib.contextmanager
-def _interrupt_on_sigterm() -> Iterator[None]:
-    """Treat SIGTERM like Ctrl-C while recording, so that it cleans up the same way."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)

@@ -4,7 +4,8 @@ The file is written as `episode-<seed>.mcap.partial`: zstd chunks with CRCs, clo
 (flushed to the OS) after every step, so a killed recording loses at most the step in
 progress, and the complete chunks of a `.partial` stay readable. `finish` writes the
 summary and indexes, fsyncs, and renames the file to its final name atomically, so a
-file under its final name is always complete.
+file under its final name is always complete. A file recorded elsewhere (a Ray task's)
+arrives whole and is written the same way (`write_finished`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from google.protobuf.message import Message
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 
 from knotlog import __version__
-from knotlog.core.output_files import publish
+from knotlog.core.output_files import cannot_write, publish
 from knotlog.recorder.log import messages
 from knotlog.recorder.log.header import EpisodeHeader, compact_json
 from knotlog.schemas import topics
@@ -35,6 +36,24 @@ DEFAULT_CHUNK_SIZE = 4 * 1024 * 1024  # a step is usually one chunk; images spli
 
 def partial_path(path: Path) -> Path:
     return path.with_name(path.name + topics.PARTIAL_SUFFIX)
+
+
+def write_finished(path: Path, data: bytes, *, fsync: bool = True) -> None:
+    """A finished episode file received whole (from a Ray task) written where it belongs
+    as `EpisodeWriter` writes one: into its `.partial`, then `publish`ed.
+
+    Raises
+    ------
+    KnotlogError
+        The file cannot be written (its `.partial` may stay: `--resume` discards it).
+    """
+    partial = partial_path(path)
+    try:
+        with open(partial, "wb") as file:
+            file.write(data)
+        publish(partial, path, fsync=fsync)
+    except OSError as e:
+        raise cannot_write(path, e) from e
 
 
 class EpisodeWriter:
