@@ -149,18 +149,25 @@ def test_a_local_ray_instance_resumes_a_steps_recording_to_its_prefix(
     assert_same_files(out, recorded_by_one_worker, 4)
 
 
+def default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_cancels_the_tasks_of_a_local_instance_and_keeps_complete_files_only(
     recorded_by_one_worker: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "logs"
+    # In its own process group, as a shell job, with Ctrl-C's default action (a test
+    # runner started in the background, `pytest &`, would pass SIGINT on ignored).
+    job = {"start_new_session": True, "preexec_fn": default_sigint}
     with (
         LoopbackNamespace() as namespace,
-        recording(namespace, "--ray", "--out", str(out), start_new_session=True) as proc,
+        recording(namespace, "--ray", "--out", str(out), **job) as proc,
     ):
         wait_until(proc, lambda: a_file_is_finished(out))
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
         _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
+    assert proc.returncode == 130, (proc.returncode, stderr[-3000:])
     assert stderr.splitlines()[-1] == "knotlog: interrupted"
     finished = names(out)
     assert finished and len(finished) < 6 and not list(out.glob("*.partial"))
