@@ -6,7 +6,8 @@ review.
 messages, that it is a knotlog episode of this schema version; anything else raises
 `DamagedFileError`, whose `kind` is one of the index's error kinds. `EpisodeFile.open(path)`
 reads a file first and raises `EpisodeFileError` (a one-line `KnotlogError` naming the
-file) instead; with `finished` it also refuses a file cut short. `columns(topics)` reads
+file) instead, as `EpisodeFile.named(data, path)` does for content read elsewhere (a Ray
+driver's bytes); with `finished` it also refuses a file cut short. `columns(topics)` reads
 the messages of some topics in bulk (every chunk decompressed and CRC-checked once); a
 file cut short gives those of its complete chunks.
 """
@@ -76,12 +77,12 @@ class EpisodeFile:
     def open(cls, path: Path | str, *, finished: bool = False) -> EpisodeFile:
         """The episode file at `path`; `EpisodeFileError` when it cannot be read as one.
         `finished`: refuse a file cut short (no MCAP footer)."""
-        try:
-            data = Path(path).read_bytes()
-        except OSError as e:
-            raise EpisodeFileError(
-                path, f"cannot open: {e.strerror or e}", kind="unreadable"
-            ) from e
+        return cls.named(file_content(path), path, finished=finished)
+
+    @classmethod
+    def named(cls, data: Data, path: Path | str, *, finished: bool = False) -> EpisodeFile:
+        """The content `data` of the episode file at `path` (read there, or elsewhere and
+        sent here), its errors `EpisodeFileError`s naming `path`, as with `open`."""
         try:
             episode = cls(data, finished=finished)
         except DamagedFileError as e:
@@ -151,6 +152,14 @@ class EpisodeFile:
             int(min(t.min() for t in seen)) if seen else 0,
             int(max(t.max() for t in seen)) if seen else 0,
         )
+
+
+def file_content(path: Path | str) -> bytes:
+    """The bytes of the file at `path`; an `EpisodeFileError` when it cannot be read."""
+    try:
+        return Path(path).read_bytes()
+    except OSError as e:
+        raise EpisodeFileError(path, f"cannot open: {e.strerror or e}", kind="unreadable") from e
 
 
 def step_results(columns: Columns) -> list[StepResult]:
