@@ -17,7 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
@@ -131,10 +131,16 @@ class LoopbackNamespace:
 
 
 class RayCluster:
-    """Ray nodes of `cpus_per_node` CPUs each, started with `ray start` in `namespace`."""
+    """Ray nodes of `cpus_per_node` CPUs each, started with `ray start` in `namespace`.
 
-    def __init__(self, namespace: LoopbackNamespace, *, temp_dir: Path) -> None:
-        self.namespace, self.temp_dir = namespace, temp_dir
+    `hidden` folders look empty to every node (a tmpfs over each, in a mount namespace of
+    the nodes' own): the cluster of machines that do not share the driver's filesystem.
+    """
+
+    def __init__(
+        self, namespace: LoopbackNamespace, *, temp_dir: Path, hidden: Sequence[Path] = ()
+    ) -> None:
+        self.namespace, self.temp_dir, self.hidden = namespace, temp_dir, list(hidden)
         self.address = f"127.0.0.1:{HEAD_PORT}"
         self.raylets: list[int] = []  # per node, in start order
 
@@ -147,7 +153,15 @@ class RayCluster:
 
     def _start(self, *args: str) -> None:
         before = self._raylets()
-        done = self.namespace.run(RAY, "start", *args, "--disable-usage-stats", timeout=120)
+        command: list[str | Path] = [RAY, "start", *args, "--disable-usage-stats"]
+        if self.hidden:  # the nodes' processes inherit the mount namespace `ray start` has
+            mounts = " && ".join(
+                f'mount -t tmpfs tmpfs "${i + 1}"' for i in range(len(self.hidden))
+            )
+            script = f'{mounts} && shift {len(self.hidden)} && exec "$@"'
+            command = ["unshare", "-m", "--propagation", "private", "sh", "-c", script, "sh",
+                       *self.hidden, *command]  # fmt: skip
+        done = self.namespace.run(*command, timeout=120)
         if done.returncode != 0:
             raise AssertionError(f"ray start {' '.join(args)} failed:\n{done.stderr}")
         (raylet,) = self._raylets() - before
@@ -171,13 +185,16 @@ class RayCluster:
 
 
 @contextmanager
-def ray_cluster(*, nodes: int = 2, cpus_per_node: int = 1) -> Iterator[RayCluster]:
-    """A cluster of `nodes` nodes on loopback, torn down at the end whatever happens."""
+def ray_cluster(
+    *, nodes: int = 2, cpus_per_node: int = 1, hidden: Sequence[Path] = ()
+) -> Iterator[RayCluster]:
+    """A cluster of `nodes` nodes on loopback, torn down at the end whatever happens; the
+    `hidden` folders look empty to its nodes."""
     # Ray's socket paths live under the temp dir and must stay short (108 bytes).
     temp_dir = Path(tempfile.mkdtemp(prefix="kr-", dir="/tmp"))
     try:
         with LoopbackNamespace() as namespace:
-            cluster = RayCluster(namespace, temp_dir=temp_dir)
+            cluster = RayCluster(namespace, temp_dir=temp_dir, hidden=hidden)
             cluster.start_head(cpus=cpus_per_node)
             for _ in range(nodes - 1):
                 cluster.add_node(cpus=cpus_per_node)
