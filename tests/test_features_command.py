@@ -192,6 +192,18 @@ def test_missing_episode_file(from_files: Path, tmp_path: Path) -> None:
     assert rows(db, "SELECT count(*) FROM features WHERE kind = 'vfh'") == [(0,)]
 
 
+def test_a_damaged_episode_file_is_one_line_by_one_worker_or_several(
+    from_files: Path, tmp_path: Path
+) -> None:
+    shutil.copytree(from_files.parent, tmp_path, dirs_exist_ok=True)
+    db = tmp_path / "index.duckdb"
+    damaged = sorted(tmp_path.glob("*.mcap"))[0]  # the first: no episode is written
+    damaged.write_bytes(damaged.read_bytes()[: damaged.stat().st_size // 2])
+    for workers in ("2", "1"):  # from a worker process, the error is pickled back
+        done = features(db, "--kind", "vfh", "--workers", workers)
+        one_line_error(done, damaged.name, "truncated or unfinished MCAP file")
+
+
 def test_bad_arguments(from_files: Path) -> None:
     for options in (("--kind", "tsc,sift"), ("--param", "T=3"), ("--workers", "0")):
         done = features(from_files, *options)
