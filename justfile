@@ -85,6 +85,7 @@ bench:
     {{py}} -m bench.logging
     {{py}} -m bench.index
     {{py}} -m bench.features
+    {{py}} -m bench.features_scaling
     {{py}} -m bench.evaluate
     {{py}} -m bench.review
     {{py}} -m bench.page

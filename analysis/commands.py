@@ -23,6 +23,7 @@ from knotlog.analysis.evaluate.settings import (
     PROTOCOLS,
 )
 from knotlog.core.cli import PROG, Command, int_in, positive_int, warn
+from knotlog.core.cluster import add_ray_argument
 from knotlog.core.progress import add_progress_argument
 from knotlog.core.terminal import one_line
 
@@ -173,10 +174,11 @@ def add_features_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers",
         type=positive_int,
-        default=1,
         metavar="K",
-        help="processes computing features, one episode at a time each (default: 1)",
+        help="processes computing features, one episode at a time each (default: 1); with "
+        "--ray and no ADDRESS, the CPUs of the local Ray instance (default: all)",
     )
+    add_ray_argument(parser, work="the features of batches of steps")
     add_progress_argument(parser)
 
 

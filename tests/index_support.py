@@ -12,6 +12,7 @@ from typing import Any
 
 import duckdb
 import numpy as np
+import pyarrow as pa
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
 from mcap.reader import make_reader
@@ -124,6 +125,16 @@ def rows(db: Path, sql: str) -> list[tuple[Any, ...]]:
     con = duckdb.connect(str(db), read_only=True)
     try:
         return con.execute(sql).fetchall()
+    finally:
+        con.close()
+
+
+def arrow_rows(db: Path, sql: str) -> pa.Table:
+    """`rows`, as an Arrow table (lists of doubles as one buffer of values)."""
+    con = duckdb.connect(str(db), read_only=True)
+    try:
+        table: pa.Table = con.sql(sql).to_arrow_table()
+        return table
     finally:
         con.close()
 

@@ -38,6 +38,8 @@ def tiny_arguments(module: str, recording: Path, scratch: Path) -> list[str]:
         "bench.index": ["--source", str(recording), "--files", "3", "--repeats", "1", *results],
         "bench.features": ["--steps", "4", "--repeats", "1", "--points", "2000"]
         + ["--source", str(recording), "--files", "2", "--cases", "1", *results],
+        "bench.features_scaling": ["--source", str(recording), "--files", "2", "--kinds", "traj"]
+        + ["--cpus", "1", *results],
         "bench.evaluate": ["--db", str(scratch / "no-index.duckdb"), "--synthetic"]
         + ["--large-steps", "40", *results],
         "bench.review": ["--source", str(recording / "episode-0.mcap"), "--repeats", "1"] + results,
@@ -53,6 +55,7 @@ KEY_FIGURES = {
     "bench.logging": ("record / simulate, wall time", True),
     "bench.index": ("index / decode, CPU time", True),
     "bench.features": ("features per step: TSC, defaults (T=10, 15x11x12)", True),
+    "bench.features_scaling": ("ray, 1 CPU / local, 1 worker: steps/s", False),
     "bench.evaluate": ("large dataset: full protocol, estimated", False),
     "bench.review": ("knotlog review FILE --save OUT", True),
 }
@@ -64,6 +67,7 @@ LAST_WORDS = {
     "bench.logging": "record / simulate",
     "bench.index": "peak memory at 3 files",
     "bench.features": "`knotlog features` on 2 recorded episodes",
+    "bench.features_scaling": "ray: overhead per task",
     "bench.evaluate": "full protocol",
     "bench.review": "knotlog review FILE --save OUT",
     "bench.page": "wrote ",

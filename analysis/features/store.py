@@ -89,6 +89,9 @@ class EpisodeTask:
     kinds: dict[int, list[str]]  # step -> kinds to compute
     trajectories: dict[int, dict[str, Trajectory]] = field(default_factory=dict)
     clouds: dict[int, NDArray[np.float32]] | None = None  # from the index, or read the file
+    # The steps a cloud message is matched against, when not `steps`: those of the whole
+    # episode's task when this one is a batch of it (the same clouds either way).
+    cloud_windows: list[tuple[int, int, int]] | None = None
 
 
 def _camera_position(pose_json: str | None) -> NDArray[np.float64]:
@@ -211,24 +214,31 @@ def write(con: duckdb.DuckDBPyConnection, rows: pa.Table) -> None:
 # -- computing ----------------------------------------------------------------------------
 
 
-def read_clouds(task: EpisodeTask) -> dict[int, NDArray[np.float32]]:
-    """Each step's scene cloud from the episode's MCAP file (the first one logged in it)."""
+def read_clouds(task: EpisodeTask, data: bytes | None = None) -> dict[int, NDArray[np.float32]]:
+    """Each step's scene cloud (the first one logged in it) from the episode's MCAP file,
+    or from `data`, that file's content read elsewhere."""
     from knotlog.schemas.clouds import cloud_points
     from knotlog.schemas.episode_file import EpisodeFile
 
-    starts = np.array([s for _, s, _ in task.steps], np.int64)
-    ends = np.array([e for _, _, e in task.steps], np.int64)
+    windows = task.steps if task.cloud_windows is None else task.cloud_windows
+    starts = np.array([s for _, s, _ in windows], np.int64)
+    ends = np.array([e for _, _, e in windows], np.int64)
     order = np.argsort(starts)
     out: dict[int, NDArray[np.float32]] = {}
-    with EpisodeFile.open(task.path, finished=True) as episode:  # as before: no recovered file
+    episode = (  # as before: no recovered file
+        EpisodeFile.open(task.path, finished=True)
+        if data is None
+        else EpisodeFile.named(data, task.path, finished=True)
+    )
+    with episode:
         scene = episode.columns([SCENE_TOPIC])(SCENE_TOPIC).in_time_order()
         for time_ns, payload in zip(scene.times.tolist(), scene.payloads(), strict=True):
             k = int(np.searchsorted(starts[order], time_ns, side="right")) - 1
             if k < 0:
                 continue
             i = int(order[k])
-            step = task.steps[i][0]
-            if time_ns <= ends[i] and step not in out:
+            step = windows[i][0]
+            if time_ns <= ends[i] and step in task.kinds and step not in out:
                 out[step] = cloud_points(payload)
     return out
 
@@ -256,8 +266,12 @@ def step_sample(
     )
 
 
-def compute(task: EpisodeTask, estimators: Mapping[str, StepFeatures]) -> EpisodeResult:
-    clouds = task.clouds if task.clouds is not None else read_clouds(task)
+def compute(
+    task: EpisodeTask, estimators: Mapping[str, StepFeatures], data: bytes | None = None
+) -> EpisodeResult:
+    """`task`'s rows; its clouds from the index, else from `data` (the episode file's
+    content) when given, else from its file."""
+    clouds = task.clouds if task.clouds is not None else read_clouds(task, data)
     rows = []
     for step, _, _ in task.steps:
         sample = step_sample(task, step, clouds)
