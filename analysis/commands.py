@@ -22,6 +22,7 @@ from knotlog.analysis.evaluate.settings import (
     MAX_WORKERS,
     PROTOCOLS,
 )
+from knotlog.analysis.learn import solvers
 from knotlog.core.cli import PROG, Command, int_in, positive_int, warn
 from knotlog.core.cluster import add_ray_argument
 from knotlog.core.progress import add_progress_argument
@@ -240,7 +241,23 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"processes fitting folds, 1 to {MAX_WORKERS}; results do not depend on it "
         "(default: 1)",
     )
+    add_solver_argument(parser)
+    add_ray_argument(parser, work="the folds' fits (each with its grid search)")
     add_progress_argument(parser)
+
+
+def add_solver_argument(parser: argparse.ArgumentParser) -> None:
+    """`--solver {auto,libsvm,liblinear}`, for `evaluate` and `train`."""
+    parser.add_argument(
+        "--solver",
+        choices=solvers.SOLVERS,
+        default=solvers.AUTO,
+        help="the SVMs' solver: libsvm, the paper's exact C-SVC (its cost grows faster than "
+        "the square of the steps); liblinear, a linear SVM by dual coordinate descent on "
+        "sparse features, cost linear in the steps, bias regularised; auto (default): "
+        f"liblinear from {solvers.LIBLINEAR_FROM_STEPS} steps on. Table 1's rows use "
+        "libsvm unless liblinear is given",
+    )
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from bench import results
 from bench.results import at_most, row
 from knotlog.analysis.evaluate import paper
-from knotlog.analysis.evaluate.fits import cross_folds
+from knotlog.analysis.evaluate.fits import Runner, cross_folds
 from knotlog.analysis.evaluate.prepared import Prepared, prepare
 from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
 from knotlog.analysis.features.vfh import N_VFH
@@ -60,7 +60,7 @@ def _fits_s(
     data: Prepared, y: NDArray[np.str_], splits: list[Any], C: float, *, make: Any = make_gram_svm
 ) -> float:
     started = time.perf_counter()
-    for _ in cross_folds(make(C, data.blocks), data.X, y, splits, bar=Bar(), workers=1):
+    for _ in cross_folds(make(C, data.blocks), data.X, y, splits, run=Runner(Bar())):
         pass
     return time.perf_counter() - started
 
@@ -74,7 +74,7 @@ def bench_default(db: Path) -> list[results.Row]:
     sets = prepare(data, ("tsc", "vfh"))
     prepare_s = time.perf_counter() - started
     started = time.perf_counter()
-    rows = paper.run(sets, data.labels, EvaluationSettings(), Bar())
+    rows = paper.run(sets, data.labels, EvaluationSettings(), Runner(Bar()))
     protocol_s = time.perf_counter() - started
     n_fits = paper.n_fits(data.n_steps, 2)
     # Baseline: the same 90-10 fits on the raw TSC features.

@@ -10,6 +10,7 @@ import pytest
 from sklearn.model_selection import GridSearchCV, StratifiedKFold
 
 from knotlog.analysis.evaluate import controls, nested, paper
+from knotlog.analysis.evaluate.fits import Runner
 from knotlog.analysis.evaluate.prepared import Prepared, majority_error, strata
 from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, EvaluationSettings
 from knotlog.analysis.learn.dataset import Block
@@ -70,7 +71,7 @@ def test_the_splits_depend_on_the_seed_only() -> None:
 def test_the_max_category_column_is_the_error_of_always_guessing_the_majority_class() -> None:
     X, y = clusters(60, 5, 3, seed=1, noise=0.3, majority=25)
     data = Prepared("traj", X, (Block("traj", 0, 5),), 5)
-    rows = paper.run({"traj": data}, y, EvaluationSettings(seed=2), Bar())
+    rows = paper.run({"traj": data}, y, EvaluationSettings(seed=2), Runner(Bar()))
     for row, (_, _, splits) in zip(rows, paper.trials(len(y), 2), strict=True):
         expected = []
         for train, test in splits:
@@ -131,8 +132,10 @@ def test_on_shuffled_labels_the_pipeline_comes_out_near_the_max_category_error()
     X, y = clusters(90, 20, 3, seed=5, noise=0.8, majority=30)
     data = {"traj": Prepared("traj", X, (Block("traj", 0, 20),), 20)}
     settings = EvaluationSettings(outer_repeats=1, permutations=3, C_grid=(0.01, 1.0), seed=1)
-    real = nested.run_one(data["traj"], y, nested.outer_splits(y, settings, 1), settings, Bar())
-    control = controls.run(data, y, settings, Bar())["traj"]
+    real = nested.run_one(
+        data["traj"], y, nested.outer_splits(y, settings, 1), settings, Runner(Bar())
+    )
+    control = controls.run(data, y, settings, Runner(Bar()))["traj"]
     assert real.error < 0.2 < real.max_category
     assert abs(control.error - control.max_category) < 0.12
     assert len(control.errors) == 3
@@ -150,7 +153,7 @@ def test_on_a_large_dataset_the_control_runs_on_a_stratified_subset_of_its_steps
     full, part = np.unique(y, return_counts=True), np.unique(y[rows], return_counts=True)
     assert full[0].tolist() == part[0].tolist()
     np.testing.assert_allclose(part[1] / 60, full[1] / 150, atol=0.02)
-    control = controls.run(data, y, settings, Bar())["traj"]
+    control = controls.run(data, y, settings, Runner(Bar()))["traj"]
     assert control.n_steps == 60
     assert abs(control.error - control.max_category) < 0.15
     np.testing.assert_array_equal(rows, controls.control_steps(y, settings))

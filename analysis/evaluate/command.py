@@ -22,11 +22,18 @@ def run_evaluate(args: argparse.Namespace) -> int:
         workers=args.workers,
         outer_repeats=args.repeats,
         permutations=args.permutations,
+        solver=args.solver,
     )
     db_path: Path = args.db
     started = time.perf_counter()
     data = dataset.load(db_path, settings.feature_sets)
-    result = evaluate(data, settings, progress=args.progress)
+    if args.ray is None:
+        result = evaluate(data, settings, progress=args.progress)
+    else:
+        from knotlog.core.cluster import ray_session
+
+        with ray_session(args.ray) as session:
+            result = evaluate(data, settings, progress=args.progress, ray=session)
     out_dir: Path = args.out or db_path.parent / "report"
     md_path, json_path = report.write(result, out_dir)
     n_rows = table.write(result, db_path)

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.model_selection import StratifiedShuffleSplit
 
-from knotlog.analysis.evaluate.fits import Advance
+from knotlog.analysis.evaluate.fits import Runner
 from knotlog.analysis.evaluate.nested import outer_splits, run_one
 from knotlog.analysis.evaluate.prepared import Prepared, strata
 from knotlog.analysis.evaluate.settings import EvaluationSettings
@@ -57,7 +57,7 @@ def run(
     sets: dict[str, Prepared],
     y: NDArray[np.str_],
     settings: EvaluationSettings,
-    bar: Advance,
+    run: Runner,
 ) -> dict[str, PermutationResult]:
     rows = control_steps(y, settings)
     shuffles = shuffled_labels(y[rows], settings.seed, settings.permutations)
@@ -66,7 +66,7 @@ def run(
     for name, data in sets.items():
         subset = replace(data, X=data.X[rows])
         results = [
-            run_one(subset, labels, splits, settings, bar)
+            run_one(subset, labels, splits, settings, run)
             for labels, splits in zip(shuffles, folds, strict=True)
         ]
         out[name] = PermutationResult(

@@ -23,7 +23,7 @@ from sklearn.semi_supervised import LabelSpreading, SelfTrainingClassifier
 
 from knotlog.analysis.evaluate.fits import Advance, Split
 from knotlog.analysis.evaluate.nested import grid_search
-from knotlog.analysis.evaluate.prepared import Prepared, strata
+from knotlog.analysis.evaluate.prepared import Prepared, strata, svm
 from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn.svm import VoteScoredSVM, block_scaler
 
@@ -112,12 +112,11 @@ def semi_supervised(
             partial = np.full(len(train), UNLABELLED, np.int64)
             partial[labelled] = codes[train][labelled]
             X_train, X_test = data.X[train], data.X[test]
-            supervised = VoteScoredSVM(C, data.blocks).fit(
-                X_train[labelled], codes[train][labelled]
-            )
+            model = svm(C, data, settings.liblinear)
+            supervised = VoteScoredSVM(model).fit(X_train[labelled], codes[train][labelled])
             errors["supervised"][k].append(_error(supervised, X_test, codes[test]))
             self_training = SelfTrainingClassifier(
-                VoteScoredSVM(C, data.blocks),
+                VoteScoredSVM(model),
                 criterion="k_best",
                 k_best=max(1, round(settings.self_training_share * len(train))),
                 max_iter=settings.self_training_rounds,

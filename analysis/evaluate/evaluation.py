@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from knotlog.analysis.evaluate import controls, curves, nested, paper
 from knotlog.analysis.evaluate.controls import PermutationResult
 from knotlog.analysis.evaluate.curves import Curve
-from knotlog.analysis.evaluate.fits import quiet
+from knotlog.analysis.evaluate.fits import Runner, quiet
 from knotlog.analysis.evaluate.nested import NestedResult, PairedTest
 from knotlog.analysis.evaluate.paper import PaperRow
 from knotlog.analysis.evaluate.prepared import prepare
@@ -19,6 +19,9 @@ from knotlog.analysis.learn.dataset import Dataset
 from knotlog.analysis.learn.errors import ClassesError
 from knotlog.core.errors import KnotlogError
 from knotlog.core.progress import CountProgress, ProgressMode
+
+if TYPE_CHECKING:
+    from knotlog.core.cluster import RaySession
 
 
 @dataclass
@@ -36,6 +39,7 @@ class Evaluation:
     learning: list[Curve] = field(default_factory=list)
     semi_supervised: list[Curve] = field(default_factory=list)
     semi_C: dict[str, float] = field(default_factory=dict)
+    solvers: dict[str, str] = field(default_factory=dict)  # section -> solver that fitted it
     seconds: dict[str, float] = field(default_factory=dict)  # per section; not reported
 
 
@@ -53,8 +57,14 @@ def total_fits(n_steps: int, settings: EvaluationSettings) -> int:
 
 
 def evaluate(
-    dataset: Dataset, settings: EvaluationSettings, *, progress: ProgressMode = "auto"
+    dataset: Dataset,
+    settings: EvaluationSettings,
+    *,
+    progress: ProgressMode = "auto",
+    ray: RaySession | None = None,
 ) -> Evaluation:
+    """Every section `settings` asks for; the folds fitted by `settings.workers` local
+    processes, or as tasks of the Ray session `ray` (the same numbers either way)."""
     counts = dataset.class_counts()
     if len(counts) < 2:
         raise ClassesError(counts)
@@ -81,10 +91,18 @@ def evaluate(
             for name, m in dataset.features.items()
         },
     )
-    sets = prepare(dataset, settings.feature_sets)
+    if settings.paper:
+        result.solvers["paper_protocol"] = settings.paper_solver()
+    if settings.nested:
+        result.solvers["nested"] = settings.fit_solver(dataset.n_steps)
+    prepared = {
+        solver: prepare(dataset, settings.feature_sets, solver)
+        for solver in dict.fromkeys(result.solvers.values())
+    }
     total = total_fits(dataset.n_steps, settings)
     with quiet(), CountProgress(total, label="evaluate", unit="fits", mode=progress) as bar:
         clock = time.perf_counter()
+        run = Runner(bar, settings.workers, ray)
 
         def lap(section: str) -> None:
             nonlocal clock
@@ -93,19 +111,20 @@ def evaluate(
             clock = now
 
         if settings.paper:
-            result.paper = paper.run(sets, y, settings, bar)
+            result.paper = paper.run(prepared[result.solvers["paper_protocol"]], y, settings, run)
             lap("paper")
         if settings.nested:
+            sets = prepared[result.solvers["nested"]]
             splits = nested.outer_splits(y, settings, settings.outer_repeats)
             for name, data in sets.items():
-                result.nested[name] = nested.run_one(data, y, splits, settings, bar)
+                result.nested[name] = nested.run_one(data, y, splits, settings, run)
             share = len(splits[0][1]) / len(y)
             if "tsc" in result.nested and "vfh" in result.nested:
                 result.paired.append(
                     nested.paired(result.nested["tsc"], result.nested["vfh"], share)
                 )
             lap("nested")
-            result.permutation = controls.run(sets, y, settings, bar)
+            result.permutation = controls.run(sets, y, settings, run)
             lap("permutation")
             for name in curve_sets(settings):
                 result.learning.append(curves.learning_curve(sets[name], y, settings, bar))

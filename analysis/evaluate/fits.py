@@ -1,16 +1,21 @@
 """Cross-validation in chunks of splits, so a progress bar can follow it. Every fold is
-independent of the others, so the chunking and the number of workers change nothing."""
+independent of the others, so the chunking, the number of workers and Ray (each fold a
+task, `knotlog.analysis.evaluate.ray_folds`) change nothing."""
 
 from __future__ import annotations
 
 import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 from sklearn.model_selection import cross_validate
+
+if TYPE_CHECKING:
+    from knotlog.core.cluster import RaySession
 
 Split = tuple[NDArray[np.intp], NDArray[np.intp]]
 QUIET = (  # what scikit-learn says on every fold of a dataset with rare classes
@@ -27,18 +32,38 @@ class Advance(Protocol):
     def advance(self, n: int = 1) -> None: ...
 
 
+@dataclass(frozen=True)
+class Runner:
+    """Where folds are fitted: here, in `workers` local processes (scikit-learn's joblib),
+    or as tasks of the Ray session `ray`; and the bar that counts them."""
+
+    bar: Advance
+    workers: int = 1
+    ray: RaySession | None = None
+
+    def advance(self, n: int = 1) -> None:
+        self.bar.advance(n)
+
+
 def cross_folds(
     estimator: Any,
-    X: NDArray[np.float64],
+    X: Any,
     y: NDArray[Any],
     splits: Sequence[Split],
     *,
-    bar: Advance,
-    workers: int,
+    run: Runner,
     estimators: bool = False,
 ) -> Iterator[dict[str, Any]]:
     """Per split: its `error` on the test part, with `estimator` and `test` indices when
-    `estimators`; in split order."""
+    `estimators`; in split order. `X`: an array or a CSR matrix."""
+    if run.ray is not None:
+        from knotlog.analysis.evaluate import ray_folds
+
+        yield from ray_folds.cross_folds(
+            estimator, X, y, splits, session=run.ray, bar=run.bar, estimators=estimators
+        )
+        return
+    workers = run.workers
     for first in range(0, len(splits), CHUNK):
         chunk = splits[first : first + CHUNK]
         out = cross_validate(
@@ -56,7 +81,7 @@ def cross_folds(
             if estimators:
                 row["estimator"] = out["estimator"][i]
             yield row
-        bar.advance(len(chunk))
+        run.advance(len(chunk))
 
 
 @contextmanager

@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.evaluate.prepared import SPARSE_BELOW
 from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, PAPER_RUNS
+from knotlog.analysis.learn.solvers import LIBLINEAR
+
+SECTIONS = {
+    "paper_protocol": "Table 1",
+    "nested": "the nested cross-validation, its controls and curves",
+}
 
 
 def method_lines(result: Evaluation) -> list[str]:
@@ -15,16 +22,17 @@ def method_lines(result: Evaluation) -> list[str]:
         "- **Classifier.** LIBSVM's C-SVC (scikit-learn's `SVC`) with a linear kernel; "
         "multi-class one-versus-one with majority voting, as LIBSVM does it; LIBSVM's "
         "tolerance (1e-3) and shrinking.",
+        *_solver_lines(result),
         "- **Scaling.** One factor per block of features sharing a unit (the TSC histogram "
         "of each gripper; the VFH histogram; the trajectory deltas in metres): each block is "
         "divided by its mean per-step L2 norm over the training part, so blocks weigh the "
         "same and C means the same for every feature set, while the bins of a histogram "
         "keep their relative sizes. Fitted inside every training part.",
-        "- **Exact fast path.** With a linear kernel and one factor per block, the SVM sees a "
-        "block only through its Gram matrix; each block wider than the number of steps is "
-        "replaced by its coordinates in an orthonormal basis of its rows' span (from the "
-        "Gram matrix's eigenvectors), which keeps every dot product and so every decision "
-        "value (to float rounding). Labels are not used.",
+        "- **Exact fast path** (LIBSVM only). With a linear kernel and one factor per "
+        "block, the SVM sees a block only through its Gram matrix; each block wider than "
+        "the number of steps is replaced by its coordinates in an orthonormal basis of its "
+        "rows' span (from the Gram matrix's eigenvectors), which keeps every dot product and "
+        "so every decision value (to float rounding). Labels are not used.",
         f"- **Paper protocol.** 90-10: {PAPER_RUNS} random (not stratified) splits, "
         f"test share 10 %, seed {s.seed}, the same splits for C in "
         f"{', '.join(f'{c:g}' for c in PAPER_90_10_C)} and every feature set; LOOCV for C "
@@ -65,3 +73,40 @@ def method_lines(result: Evaluation) -> list[str]:
         lines.append(f"  C used: {chosen}.")
     lines.append("")
     return lines
+
+
+def _solver_lines(result: Evaluation) -> list[str]:
+    """Which solver fitted each table, and how LIBLINEAR's problem differs from LIBSVM's
+    when it fitted any."""
+    s = result.settings
+    used = ", ".join(
+        f"{SECTIONS[section]}: {'LIBLINEAR' if solver == LIBLINEAR else 'LIBSVM'}"
+        for section, solver in result.solvers.items()
+    )
+    lines = [
+        f"- **Solver.** `{s.solver}` (auto: LIBLINEAR from {s.liblinear_from_steps} steps on; "
+        f"Table 1 keeps LIBSVM unless liblinear is asked for). Used here: {used}."
+    ]
+    if LIBLINEAR not in result.solvers.values():
+        return lines
+    linear = s.liblinear
+    return [
+        *lines,
+        "- **The scalable path (LIBLINEAR) and how it differs from LIBSVM's.** The same "
+        "primal problem, L2-regularised plain hinge loss (LIBLINEAR's dual solver for it, "
+        f"not LinearSVC's default squared hinge; loss `{linear.loss}`) with the same C, "
+        "block scaling, folds and grid, one binary SVM per pair of the training part's "
+        "classes on those two classes' steps, LIBSVM's voting and ties (the first class). "
+        "It differs in: (1) the bias is not free: LIBLINEAR appends a constant feature of "
+        f"value {linear.intercept_scaling:g} x the root mean square step norm (the square "
+        "root of the feature set's width, after block scaling) and regularises its weight "
+        "with the others; (2) the solver is dual coordinate descent on the features as "
+        f"computed (a CSR matrix when fewer than {100 * SPARSE_BELOW:g} % of the values are "
+        "non-zero, as for the shape contexts), visiting the steps in an order seeded "
+        f"{linear.random_state}, with no Gram matrix, so no span coordinates; (3) it stops "
+        f"when the projected gradient's largest violation is below {linear.tol:g} (LIBSVM: "
+        f"the KKT violation below 1e-3) or after {linear.max_iter} passes over a pair's "
+        "steps, whichever comes first (LIBSVM has no pass limit): a pair stopped by the "
+        "limit is an approximate solution; (4) the grid search is scikit-learn's "
+        "GridSearchCV (scaling refitted for each C, the same factors).",
+    ]

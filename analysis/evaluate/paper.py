@@ -11,8 +11,8 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.model_selection import LeaveOneOut, ShuffleSplit
 
-from knotlog.analysis.evaluate.fits import Advance, Split, cross_folds
-from knotlog.analysis.evaluate.prepared import Prepared, majority_error
+from knotlog.analysis.evaluate.fits import Runner, Split, cross_folds
+from knotlog.analysis.evaluate.prepared import Prepared, majority_error, svm
 from knotlog.analysis.evaluate.settings import (
     PAPER_90_10_C,
     PAPER_LOOCV_C,
@@ -20,7 +20,6 @@ from knotlog.analysis.evaluate.settings import (
     PAPER_TEST_SHARE,
     EvaluationSettings,
 )
-from knotlog.analysis.learn.svm import make_gram_svm
 
 
 @dataclass(frozen=True)
@@ -58,15 +57,14 @@ def run(
     sets: dict[str, Prepared],
     y: NDArray[np.str_],
     settings: EvaluationSettings,
-    bar: Advance,
+    run: Runner,
 ) -> list[PaperRow]:
     rows = []
     for protocol, C, splits in trials(len(y), settings.seed):
         errors = {}
         for name, data in sets.items():
-            folds = cross_folds(
-                make_gram_svm(C, data.blocks), data.X, y, splits, bar=bar, workers=settings.workers
-            )
+            model = svm(C, data, settings.liblinear)
+            folds = cross_folds(model, data.X, y, splits, run=run)
             errors[name] = float(np.mean([f["error"] for f in folds]))
         majority = float(np.mean([majority_error(y[tr], y[te]) for tr, te in splits]))
         rows.append(PaperRow(protocol, C, len(splits), len(splits[0][1]), majority, errors))

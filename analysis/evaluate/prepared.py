@@ -1,32 +1,64 @@
-"""A feature set ready for the SVM: its matrix in span coordinates (same kernel values,
-see `knotlog.analysis.learn.span`) with its unit blocks, and the labels."""
+"""A feature set ready for the SVM of a solver, with its unit blocks: for LIBSVM its
+matrix in span coordinates (same kernel values, see `knotlog.analysis.learn.span`); for
+LIBLINEAR the features as computed, as a CSR matrix when mostly zeros (the shape-context
+histograms: about 1 % of their values are non-zero), so a fit's cost is the non-zeros'."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
+from sklearn.pipeline import Pipeline
 
 from knotlog.analysis.learn.dataset import Block, Dataset
+from knotlog.analysis.learn.linear import make_linear_svm
+from knotlog.analysis.learn.solvers import LIBLINEAR, LIBSVM, LinearSettings
 from knotlog.analysis.learn.span import span_coordinates
+from knotlog.analysis.learn.svm import make_gram_svm
+
+# LIBLINEAR's input is CSR below this share of non-zero values: then CSR's 12 bytes per
+# value (float64 and int32 index) take less than 8 per cell, and a pass less time.
+SPARSE_BELOW = 0.5
 
 
 @dataclass(frozen=True)
 class Prepared:
     name: str
-    X: NDArray[np.float64]
+    X: Any  # (n_steps, columns): an array, or for LIBLINEAR maybe a CSR matrix
     blocks: tuple[Block, ...]
     n_features: int  # of the feature set as computed, before the span coordinates
+    solver: str = LIBSVM
 
 
-def prepare(dataset: Dataset, names: tuple[str, ...]) -> dict[str, Prepared]:
+def prepare(dataset: Dataset, names: tuple[str, ...], solver: str = LIBSVM) -> dict[str, Prepared]:
     out = {}
     for name in names:
         matrix = dataset.features[name]
-        X, blocks = span_coordinates(matrix.values, matrix.blocks)
-        out[name] = Prepared(name, X, blocks, matrix.values.shape[1])
+        n_features = matrix.values.shape[1]
+        if solver == LIBLINEAR:
+            X: Any = matrix.values
+            if fill(X) < SPARSE_BELOW:
+                X = sparse.csr_matrix(X)
+            out[name] = Prepared(name, X, matrix.blocks, n_features, solver)
+        else:
+            X, blocks = span_coordinates(matrix.values, matrix.blocks)
+            out[name] = Prepared(name, X, blocks, n_features, solver)
     return out
+
+
+def fill(values: NDArray[np.float64]) -> float:
+    """The share of non-zero values."""
+    return float(np.count_nonzero(values)) / values.size if values.size else 1.0
+
+
+def svm(C: float, data: Prepared, linear: LinearSettings) -> Pipeline:
+    """The SVM that fits `data` with C fixed: LIBSVM on a Gram matrix or LIBLINEAR."""
+    if data.solver == LIBLINEAR:
+        return make_linear_svm(C, data.blocks, linear)
+    return make_gram_svm(C, data.blocks)
 
 
 def majority_error(y_train: NDArray[np.str_], y_test: NDArray[np.str_]) -> float:

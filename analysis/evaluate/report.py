@@ -33,6 +33,7 @@ def as_json(result: Evaluation) -> dict[str, Any]:
         },
         "features": result.feature_params,
         "settings": result.settings.as_json(),
+        "solvers": result.solvers,
         "software": software(),
         "paper_protocol": [
             {

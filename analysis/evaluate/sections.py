@@ -5,6 +5,13 @@ from __future__ import annotations
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.evaluate.method import method_lines
 from knotlog.analysis.feature_kinds import title as _title
+from knotlog.analysis.learn.solvers import LIBLINEAR, LIBSVM
+
+FITTED_BY = {
+    LIBSVM: "fitted by LIBSVM (exact C-SVC on a Gram matrix; see Method).",
+    LIBLINEAR: "fitted by LIBLINEAR (the scalable path: dual coordinate descent, bias "
+    "regularised; see Method).",
+}
 
 
 def _pct(fraction: float) -> str:
@@ -23,7 +30,8 @@ def body(result: Evaluation, figures: dict[str, str], table_1: list[str]) -> lis
         lines += [
             "## Table 1, reproduced (the paper's protocol)",
             "",
-            "Error rates; the last three columns are the paper's own figures (its 297 steps).",
+            "Error rates; the last three columns are the paper's own figures (its 297 steps); "
+            + FITTED_BY[result.solvers["paper_protocol"]],
             "",
             *table_1,
             "",
@@ -41,6 +49,8 @@ def _nested(result: Evaluation, figures: dict[str, str]) -> list[str]:
         return []
     lines = [
         "## Nested cross-validation",
+        "",
+        "This section, its controls and the curves below: " + FITTED_BY[result.solvers["nested"]],
         "",
         "| feature set | error | 95% interval | max category | C chosen (outer folds) |",
         "|---|---|---|---|---|",

@@ -7,6 +7,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from knotlog.analysis import feature_kinds
+from knotlog.analysis.learn import solvers
+from knotlog.analysis.learn.solvers import LinearSettings
 
 PROTOCOLS = ("paper", "nested", "all")
 
@@ -57,6 +59,11 @@ class EvaluationSettings:
     self_training_share: float = 0.05  # of the training part, adopted per round
     self_training_rounds: int = 10
     spreading_neighbours: int = 7
+    # Which SVM solver fits (`knotlog.analysis.learn.solvers`): the paper's rows use LIBSVM
+    # unless `solver` is liblinear; the other sections use what `solver` means here.
+    solver: str = solvers.AUTO
+    liblinear_from_steps: int = solvers.LIBLINEAR_FROM_STEPS  # where auto turns to LIBLINEAR
+    liblinear: LinearSettings = field(default_factory=LinearSettings)
 
     @property
     def paper(self) -> bool:
@@ -65,6 +72,14 @@ class EvaluationSettings:
     @property
     def nested(self) -> bool:
         return self.protocol in ("nested", "all")
+
+    def paper_solver(self) -> str:
+        """The solver of the paper's protocol: LIBSVM, the paper's, unless forced."""
+        return solvers.LIBLINEAR if self.solver == solvers.LIBLINEAR else solvers.LIBSVM
+
+    def fit_solver(self, n_steps: int) -> str:
+        """The solver of the nested cross-validation, its controls and curves."""
+        return solvers.resolve(self.solver, n_steps, liblinear_from_steps=self.liblinear_from_steps)
 
     def as_json(self) -> dict[str, Any]:
         out = asdict(self)

@@ -5,7 +5,8 @@ that on average every feature has unit RMS, as after per-feature standardisation
 means what it does in LIBSVM practice on scaled data), while the bins of one histogram
 keep their relative sizes: a per-feature scaler would blow rare shape-context bins up to
 the size of common ones. The factors are learned in
-`fit`, so inside cross-validation they come from the training part only.
+`fit`, so inside cross-validation they come from the training part only. Dense arrays and
+CSR matrices (the scalable path's sparse features) alike; a CSR matrix stays one.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -45,21 +47,31 @@ class BlockScaler(TransformerMixin, BaseEstimator):  # type: ignore[misc]
         return [(int(a), int(b)) for a, b in ranges]
 
     def fit(self, X: Any, y: Any = None) -> BlockScaler:
-        X = validate_data(self, X, dtype=np.float64)
+        X = validate_data(self, X, dtype=np.float64, accept_sparse="csr")
         self.ranges_ = self._ranges(X.shape[1])
         scale = np.ones(X.shape[1])
         widths = [b - a for a, b in self.ranges_] if self.widths is None else self.widths
         if len(widths) != len(self.ranges_):
             raise ValueError(f"{len(widths)} widths for {len(self.ranges_)} blocks")
+        columns = _column_squares(X) if sparse.issparse(X) else None
+        n_steps = X.shape[0]
         for (a, b), width in zip(self.ranges_, widths, strict=True):
             # Squared norms are what span coordinates keep; the width is the original one.
-            square = float(np.square(X[:, a:b]).sum()) / (len(X) * width) if len(X) else 0.0
+            total = float(np.square(X[:, a:b]).sum()) if columns is None else columns[a:b].sum()
+            square = float(total) / (n_steps * width) if n_steps else 0.0
             scale[a:b] = 1.0 / np.sqrt(square) if square > 0 else 1.0
         self.scale_ = scale
         return self
 
     def transform(self, X: Any) -> NDArray[np.float64]:
         check_is_fitted(self, "scale_")
-        X = validate_data(self, X, dtype=np.float64, reset=False)
+        X = validate_data(self, X, dtype=np.float64, reset=False, accept_sparse="csr")
+        if sparse.issparse(X):
+            return sparse.csr_matrix(X @ sparse.diags(self.scale_))  # type: ignore[no-any-return]
         out: NDArray[np.float64] = X * self.scale_
         return out
+
+
+def _column_squares(X: Any) -> NDArray[np.float64]:
+    """Each column's sum of squares of a sparse matrix."""
+    return np.asarray(X.multiply(X).sum(axis=0), np.float64).ravel()

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.pipeline import Pipeline
 from sklearn.svm import SVC
 
@@ -43,18 +43,20 @@ def make_svm(C: float, blocks: Sequence[Block]) -> Pipeline:
 
 
 class VoteScoredSVM(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
-    """`make_svm` with a `predict_proba` for self-training: a softmax over scikit-learn's
-    one-versus-rest transform of the one-vs-one votes (votes plus a bounded share of the
-    summed decision values). A ranking of how sure the SVM is, not a calibrated
-    probability: Platt scaling needs cross-validation, which a class of one labelled step
-    does not allow. `predict` is the SVM's own vote."""
+    """An SVM pipeline (`make_gram_svm`'s, or the scalable path's `make_linear_svm`) with a
+    `predict_proba` for self-training: a softmax over scikit-learn's one-versus-rest
+    transform of the one-vs-one votes (votes plus a bounded share of the summed decision
+    values). A ranking of how sure the SVM is, not a calibrated probability: Platt
+    scaling needs cross-validation, which a class of one labelled step does not allow.
+    `predict` is the SVM's own vote."""
 
-    def __init__(self, C: float = 1.0, blocks: Sequence[Block] = ()) -> None:
-        self.C = C
-        self.blocks = blocks
+    def __init__(self, svm: Pipeline | None = None) -> None:
+        self.svm = svm
 
     def fit(self, X: Any, y: Any) -> VoteScoredSVM:
-        self.pipeline_ = make_gram_svm(self.C, self.blocks).fit(X, y)
+        if self.svm is None:
+            raise ValueError("VoteScoredSVM needs an SVM pipeline")
+        self.pipeline_ = clone(self.svm).fit(X, y)
         self.classes_ = self.pipeline_.classes_
         return self
 

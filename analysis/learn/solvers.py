@@ -1,0 +1,39 @@
+"""Which solver trains the SVMs, by name: LIBSVM's exact C-SVC on a Gram matrix (the
+paper's, `knotlog.analysis.learn.svm`), or LIBLINEAR's dual coordinate descent, whose cost
+grows linearly in the steps (`knotlog.analysis.learn.linear`); `auto` picks by the number
+of steps. Light: the commands' parsers import it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+LIBSVM = "libsvm"
+LIBLINEAR = "liblinear"
+AUTO = "auto"
+SOLVERS = (AUTO, LIBSVM, LIBLINEAR)
+# From this many steps on, `auto` is LIBLINEAR. Below it LIBSVM's exact fits are cheap
+# (a nested evaluation of TSC and VFH on 1,000 steps ...); above it LIBSVM's N x N Gram
+# matrices and its faster-than-quadratic fits on overlapping classes dominate.
+LIBLINEAR_FROM_STEPS = 1000
+
+
+@dataclass(frozen=True)
+class LinearSettings:
+    """LIBLINEAR's parameters, as the report states them. `intercept_scaling`: the value
+    of LIBLINEAR's constant bias feature, as a multiple of the root mean square step norm
+    after block scaling (the square root of the features' count: each block is scaled to
+    unit RMS per feature), so the bias weighs like one more typical step direction."""
+
+    loss: str = "hinge"  # LIBSVM's C-SVC loss, not LinearSVC's default squared hinge
+    tol: float = 1e-3  # on the projected gradient; LIBSVM's tolerance is 1e-3 too
+    max_iter: int = 1000  # passes over a pair's steps at most (scikit-learn's default)
+    intercept_scaling: float = 1.0  # x the root mean square step norm (see above)
+    random_state: int = 0  # the order coordinate descent visits the steps in
+
+
+def resolve(solver: str, n_steps: int, *, liblinear_from_steps: int) -> str:
+    """The solver `solver` means on `n_steps` steps: `auto` is LIBLINEAR from
+    `liblinear_from_steps` steps on, LIBSVM below."""
+    if solver != AUTO:
+        return solver
+    return LIBLINEAR if n_steps >= liblinear_from_steps else LIBSVM
