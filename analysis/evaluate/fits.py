@@ -24,6 +24,7 @@ QUIET = (  # what scikit-learn says on every fold of a dataset with rare classes
     ".*no unlabeled samples.*",  # self-training with every step labelled
     ".*k_best is larger than the amount of unlabeled.*",  # its last round takes the rest
     ".*invalid value encountered in divide.*",  # label spreading: a step with no path
+    ".*Liblinear failed to converge.*",  # a pair stopped by max_iter: the method says so
 )
 CHUNK = 4  # splits per cross_validate call: how often the bar moves
 

@@ -16,14 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
-from sklearn.model_selection import GridSearchCV, RepeatedStratifiedKFold, StratifiedKFold
+from sklearn.model_selection import RepeatedStratifiedKFold, StratifiedKFold
 from sklearn.pipeline import Pipeline
 
 from knotlog.analysis.evaluate.fits import Runner, Split, cross_folds
 from knotlog.analysis.evaluate.prepared import Prepared, majority_error, svm
 from knotlog.analysis.evaluate.settings import EvaluationSettings
-from knotlog.analysis.learn.linear import make_linear_svm
-from knotlog.analysis.learn.search import GramGridSearch
+from knotlog.analysis.learn.search import GramGridSearch, LinearGridSearch
 from knotlog.analysis.learn.solvers import LIBLINEAR
 
 CONFIDENCE = 0.95
@@ -95,24 +94,17 @@ def inner_folds(y_train: NDArray[np.str_], settings: EvaluationSettings) -> int:
 
 def grid_search(
     data: Prepared, settings: EvaluationSettings, y_train: NDArray[np.str_] | None = None
-) -> GramGridSearch | GridSearchCV | Pipeline:
+) -> GramGridSearch | Pipeline:
     """The SVM with C chosen by stratified k-fold grid search, with fewer folds when the
     training part's largest class has fewer steps than folds (k >= 2); without a search
-    (C = `settings.fallback_C`) when no class has two steps. LIBSVM's search shares each
-    fold's Gram matrix among the grid (`GramGridSearch`); LIBLINEAR's is scikit-learn's
-    `GridSearchCV` (same folds, scores and ties: the first, smallest, best C)."""
+    (C = `settings.fallback_C`) when no class has two steps; LIBSVM's or LIBLINEAR's
+    (`GramGridSearch`, `LinearGridSearch`: each as `GridSearchCV` chooses)."""
     folds = settings.inner_folds if y_train is None else inner_folds(y_train, settings)
     if folds < 2:
         return svm(settings.fallback_C, data, settings.liblinear)
     inner = StratifiedKFold(folds, shuffle=True, random_state=settings.seed)
     if data.solver == LIBLINEAR:
-        return GridSearchCV(
-            make_linear_svm(settings.fallback_C, data.blocks, settings.liblinear),
-            {"svm__C": [float(C) for C in settings.C_grid]},
-            cv=inner,
-            scoring="accuracy",
-            error_score="raise",
-        )
+        return LinearGridSearch(settings.C_grid, data.blocks, inner, settings.liblinear)
     return GramGridSearch(settings.C_grid, data.blocks, inner)
 
 

@@ -25,7 +25,10 @@ class LinearSettings:
     unit RMS per feature), so the bias weighs like one more typical step direction."""
 
     loss: str = "hinge"  # LIBSVM's C-SVC loss, not LinearSVC's default squared hinge
-    tol: float = 1e-3  # on the projected gradient; LIBSVM's tolerance is 1e-3 too
+    # On the projected gradient's largest violation: LIBLINEAR's own default for its dual
+    # solvers (LIBSVM's 1e-3 takes about 4 times the passes on TSC, for nested errors
+    # within a point of these on the default dataset).
+    tol: float = 0.1
     max_iter: int = 1000  # passes over a pair's steps at most (scikit-learn's default)
     intercept_scaling: float = 1.0  # x the root mean square step norm (see above)
     random_state: int = 0  # the order coordinate descent visits the steps in
