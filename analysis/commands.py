@@ -241,13 +241,14 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"processes fitting folds, 1 to {MAX_WORKERS}; results do not depend on it "
         "(default: 1)",
     )
-    add_solver_argument(parser)
+    add_solver_argument(parser, table_1=True)
     add_ray_argument(parser, work="the folds' fits (each with its grid search)")
     add_progress_argument(parser)
 
 
-def add_solver_argument(parser: argparse.ArgumentParser) -> None:
-    """`--solver {auto,libsvm,liblinear}`, for `evaluate` and `train`."""
+def add_solver_argument(parser: argparse.ArgumentParser, *, table_1: bool = False) -> None:
+    """`--solver {auto,libsvm,liblinear}`, for `evaluate` (`table_1`: which says Table 1
+    keeps LIBSVM) and `train`."""
     parser.add_argument(
         "--solver",
         choices=solvers.SOLVERS,
@@ -255,8 +256,8 @@ def add_solver_argument(parser: argparse.ArgumentParser) -> None:
         help="the SVMs' solver: libsvm, the paper's exact C-SVC (its cost grows faster than "
         "the square of the steps); liblinear, a linear SVM by dual coordinate descent on "
         "sparse features, cost linear in the steps, bias regularised; auto (default): "
-        f"liblinear from {solvers.LIBLINEAR_FROM_STEPS} steps on. Table 1's rows use "
-        "libsvm unless liblinear is given",
+        f"liblinear from {solvers.LIBLINEAR_FROM_STEPS} steps on"
+        + (". Table 1's rows use libsvm unless liblinear is given" if table_1 else ""),
     )
 
 

@@ -25,6 +25,9 @@ from knotlog.analysis.learn.dataset import Block
 from knotlog.analysis.learn.linear import make_linear_svm, root_mean_square_norm
 from knotlog.analysis.learn.search import LinearGridSearch
 from knotlog.analysis.learn.solvers import LIBLINEAR, LIBSVM, LinearSettings
+from knotlog.analysis.model import modelfile
+from knotlog.analysis.model.prediction import classify
+from knotlog.analysis.model.train import train
 
 FAST = ("--repeats", "1", "--permutations", "1", "--progress", "never")
 
@@ -170,3 +173,19 @@ def test_an_unknown_solver_is_a_one_line_usage_error(
     done = knotlog(capsys, "evaluate", "--db", str(index), "--solver", "sgd")
     assert done.code == 2
     assert "--solver: invalid choice: 'sgd'" in done.err and done.err.count("\n") == 1
+
+
+def test_a_model_trained_by_liblinear_loads_and_classifies_as_its_pipeline(tmp_path: Path) -> None:
+    db = tmp_path / "index.duckdb"
+    X, _ = synthetic_index(db, "vfh", n_steps=40, seed=4)
+    trained = train(db, "vfh", 0.01, EvaluationSettings(solver="liblinear"))
+    assert trained.model.selection["solver"] == "liblinear"
+    assert trained.model.selection["liblinear"]["loss"] == "hinge"
+    path = tmp_path / "model.knotlog-model"
+    modelfile.save(trained.model, path)
+    loaded = modelfile.load(path)
+    labels, _ = classify(loaded, X)
+    expected = trained.pipeline.predict(X).tolist()
+    assert [loaded.classes[i] for i in labels] == expected
+    libsvm = train(db, "vfh", 0.01, EvaluationSettings(solver="libsvm")).model
+    assert "solver" not in libsvm.selection  # as every model file before the option

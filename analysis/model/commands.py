@@ -11,7 +11,7 @@ from pathlib import Path
 
 from knotlog.analysis import feature_kinds
 from knotlog.analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
-from knotlog.analysis.commands import add_db_argument
+from knotlog.analysis.commands import add_db_argument, add_solver_argument
 from knotlog.analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
 from knotlog.core.cli import PROG, Command, float_in, int_in, warn
 from knotlog.core.errors import KnotlogError
@@ -64,6 +64,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help=f"the model file (default: <db folder>/model-<features>{MODEL_SUFFIX})",
     )
+    add_solver_argument(parser)
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -76,7 +77,7 @@ def run_train(args: argparse.Namespace) -> int:
     out: Path = args.out or default_model_path(db_path, kind)
     if out.is_dir():  # found before the training, not after it
         raise KnotlogError(f"--out {out}: is a folder; give the model file's name")
-    trained = train(db_path, kind, args.C, EvaluationSettings(seed=args.seed))
+    trained = train(db_path, kind, args.C, EvaluationSettings(seed=args.seed, solver=args.solver))
     model = trained.model
     digest = modelfile.save(model, out)
     selection = model.selection
@@ -95,6 +96,7 @@ def run_train(args: argparse.Namespace) -> int:
         f"features   {kind} ({model.n_features} values, params {model.params_hash[:12]})",
         f"classes    {len(model.classes)}: {counts}",
         f"C          {model.C:g}, {how}",
+        *(["solver     liblinear (the scalable path)"] if "solver" in selection else []),
         f"fit        training-set accuracy {100 * trained.training_accuracy:.1f}% "
         "(optimistic: see `knotlog evaluate` for held-out errors)",
         *(f"note       {n}" for n in trained.notes),

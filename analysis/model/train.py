@@ -1,5 +1,8 @@
 """`knotlog train`: fit the paper's SVM (`knotlog.analysis.learn.svm.make_svm`) on every indexed
-step and describe it as a `Model`.
+step and describe it as a `Model`. With the scalable solver (`--solver liblinear`, or auto
+on a large dataset) LIBLINEAR's one-vs-one (`knotlog.analysis.learn.linear`) instead, on
+the features as computed, everywhere below; its model file is the same format, with the
+solver and its parameters in `selection`.
 
 C is given, or chosen by the evaluation's stratified k-fold grid search
 (`knotlog.analysis.evaluate.nested.grid_search`, its C grid and seed) on span coordinates, which
@@ -14,13 +17,14 @@ from __future__ import annotations
 import hashlib
 import json
 import platform
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 from sklearn.model_selection import StratifiedKFold
 from sklearn.pipeline import Pipeline
 
@@ -29,7 +33,10 @@ from knotlog.analysis.evaluate.nested import grid_search, inner_folds
 from knotlog.analysis.evaluate.prepared import Prepared, prepare
 from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn import dataset
+from knotlog.analysis.learn.dataset import Block
 from knotlog.analysis.learn.errors import ClassesError
+from knotlog.analysis.learn.linear import make_linear_svm
+from knotlog.analysis.learn.solvers import LIBLINEAR, LinearSettings
 from knotlog.analysis.learn.svm import make_svm
 from knotlog.analysis.model import ovo
 from knotlog.analysis.model.modelfile import Model, ModelBlock
@@ -100,12 +107,43 @@ def choose_c(
         "grid": [float(c) for c in settings.C_grid],
         "mean_accuracy": scores,
         "ties": "smallest C",
-        "search_space": "span coordinates (same dot products as the raw features)",
+        "search_space": "the features as computed"
+        if data.solver == LIBLINEAR
+        else "span coordinates (same dot products as the raw features)",
     }
 
 
+@dataclass(frozen=True)
+class Fit:
+    """What to fit: the solver, the blocks of the columns it is given, LIBLINEAR's settings."""
+
+    solver: str
+    blocks: tuple[Block, ...]
+    linear: LinearSettings
+
+
+def fit_pairs(
+    C: float, how: Fit, X: Any, y: NDArray[Any]
+) -> tuple[Pipeline, NDArray[np.float64], NDArray[np.float64]]:
+    """The SVM fitted on (X, y), with its one-vs-one weights and intercepts in LIBSVM's
+    orientation."""
+    if how.solver == LIBLINEAR:
+        pipe = make_linear_svm(C, how.blocks, how.linear).fit(X, y)
+        return pipe, pipe["svm"].coef_, pipe["svm"].intercept_
+    pipe = make_svm(C, how.blocks).fit(X, y)
+    coef, intercept = ovo.pairwise(pipe["svm"])
+    return pipe, coef, intercept
+
+
 def out_of_fold_decisions(
-    data: Prepared, yi: NDArray[np.int64], n_classes: int, C: float, *, folds: int, seed: int
+    data: Prepared,
+    yi: NDArray[np.int64],
+    n_classes: int,
+    C: float,
+    *,
+    folds: int,
+    seed: int,
+    linear: LinearSettings,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Each step's pairwise decision values from a model fitted without its fold."""
     n_pairs = len(ovo.pairs(n_classes))
@@ -119,9 +157,9 @@ def out_of_fold_decisions(
         present = np.unique(yi[train])
         if len(present) < 2:
             continue
-        pipe = make_svm(C, data.blocks).fit(data.X[train], yi[train])
-        coef, intercept = ovo.pairwise(pipe["svm"])
-        local = ovo.decisions(pipe["scale"].transform(data.X[test]), coef, intercept)
+        how = Fit(data.solver, data.blocks, linear)
+        pipe, coef, intercept = fit_pairs(C, how, data.X[train], yi[train])
+        local = ovo.decisions(_dense(pipe["scale"].transform(data.X[test])), coef, intercept)
         for q, (a, b) in enumerate(ovo.pairs(len(present))):
             p = index[(int(present[a]), int(present[b]))]
             values[test, p] = local[:, q]
@@ -141,13 +179,27 @@ def _training_record(db_path: Path, data: dataset.Dataset, kind: str) -> dict[st
     }
 
 
+def _dense(X: Any) -> NDArray[np.float64]:
+    """A CSR matrix's rows as an array (one fold's test part); an array as it is."""
+    return np.asarray(X.toarray() if sparse.issparse(X) else X, np.float64)
+
+
 def _platt(
-    prepared: Prepared, yi: NDArray[np.int64], n_classes: int, C: float, *, folds: int, seed: int
+    prepared: Prepared,
+    yi: NDArray[np.int64],
+    n_classes: int,
+    C: float,
+    *,
+    folds: int,
+    seed: int,
+    linear: LinearSettings,
 ) -> tuple[NDArray[np.float64], list[int]]:
     """Each class pair's Platt sigmoid, fitted on out-of-fold decision values of `C`
     (none with fewer than two folds), and how many values each pair had."""
     if folds >= 2:
-        values, known = out_of_fold_decisions(prepared, yi, n_classes, C, folds=folds, seed=seed)
+        values, known = out_of_fold_decisions(
+            prepared, yi, n_classes, C, folds=folds, seed=seed, linear=linear
+        )
     else:
         values = np.zeros((len(yi), len(ovo.pairs(n_classes))))
         known = np.zeros(values.shape, np.bool_)
@@ -170,7 +222,7 @@ def train(
     matrix = data.features[kind]
     y = data.labels
     classes = tuple(sorted(counts))
-    prepared = prepare(data, (kind,))[kind]
+    prepared = prepare(data, (kind,), settings.fit_solver(data.n_steps))[kind]
     notes = []
     small = [c for c, n in counts.items() if n < settings.inner_folds]
     if small:
@@ -182,14 +234,19 @@ def train(
         C, selection = choose_c(prepared, y, settings)
     else:
         selection = {"method": "given"}
-    pipe = make_svm(C, matrix.blocks).fit(matrix.values, y)
-    svc = pipe["svm"]
-    if tuple(str(c) for c in svc.classes_) != classes:
-        raise KnotlogError(f"the SVM's classes {list(svc.classes_)} are not {list(classes)}")
-    coef, intercept = ovo.pairwise(svc)
+    if prepared.solver == LIBLINEAR:  # a LIBSVM model's file says nothing of its solver
+        selection |= {"solver": LIBLINEAR, "liblinear": asdict(settings.liblinear)}
+    X = prepared.X if prepared.solver == LIBLINEAR else matrix.values
+    how = Fit(prepared.solver, matrix.blocks, settings.liblinear)
+    pipe, coef, intercept = fit_pairs(C, how, X, y)
+    fitted_classes = pipe["svm"].classes_
+    if tuple(str(c) for c in fitted_classes) != classes:
+        raise KnotlogError(f"the SVM's classes {list(fitted_classes)} are not {list(classes)}")
     yi = ovo.class_index(classes, y.tolist())
     folds = inner_folds(y, settings)
-    platt, per_pair = _platt(prepared, yi, len(classes), C, folds=folds, seed=settings.seed)
+    platt, per_pair = _platt(
+        prepared, yi, len(classes), C, folds=folds, seed=settings.seed, linear=settings.liblinear
+    )
     if min(per_pair) == 0:
         notes.append("some class pairs have no out-of-fold decision values: confidence 0.5 there")
     scale = np.asarray(pipe["scale"].scale_, np.float64)
