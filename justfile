@@ -87,6 +87,7 @@ bench:
     {{py}} -m bench.features
     {{py}} -m bench.features_scaling
     {{py}} -m bench.evaluate
+    {{py}} -m bench.evaluate_scaling
     {{py}} -m bench.review
     {{py}} -m bench.page
 

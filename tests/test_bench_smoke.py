@@ -42,6 +42,8 @@ def tiny_arguments(module: str, recording: Path, scratch: Path) -> list[str]:
         + ["--cpus", "1", *results],
         "bench.evaluate": ["--db", str(scratch / "no-index.duckdb"), "--synthetic"]
         + ["--large-steps", "40", *results],
+        "bench.evaluate_scaling": ["--sizes", "30,40", "--libsvm-folds", "1"]
+        + ["--liblinear-folds", "1", *results],
         "bench.review": ["--source", str(recording / "episode-0.mcap"), "--repeats", "1"] + results,
         "bench.page": [*results, "--page", str(scratch / "performance.md")],
     }[module]
@@ -57,6 +59,7 @@ KEY_FIGURES = {
     "bench.features": ("features per step: TSC, defaults (T=10, 15x11x12)", True),
     "bench.features_scaling": ("ray, 1 CPU / local, 1 worker: steps/s", False),
     "bench.evaluate": ("large dataset: full protocol, estimated", False),
+    "bench.evaluate_scaling": ("synthetic, liblinear: growth exponent, 30 to 40 steps", True),
     "bench.review": ("knotlog review FILE --save OUT", True),
 }
 
@@ -69,6 +72,7 @@ LAST_WORDS = {
     "bench.features": "`knotlog features` on 2 recorded episodes",
     "bench.features_scaling": "ray: overhead per task",
     "bench.evaluate": "full protocol",
+    "bench.evaluate_scaling": "growth exponent",
     "bench.review": "knotlog review FILE --save OUT",
     "bench.page": "wrote ",
 }
