@@ -67,7 +67,7 @@ def test_the_solver_and_its_parameters_are_part_of_the_settings_hash() -> None:
     assert described["liblinear"] == {
         "loss": "hinge",
         "tol": 0.1,
-        "max_iter": 1000,
+        "max_iter": 100,
         "intercept_scaling": 1.0,
         "random_state": 0,
     }

@@ -29,7 +29,11 @@ class LinearSettings:
     # solvers (LIBSVM's 1e-3 takes about 4 times the passes on TSC, for nested errors
     # within a point of these on the default dataset).
     tol: float = 0.1
-    max_iter: int = 1000  # passes over a pair's steps at most (scikit-learn's default)
+    # Passes over a pair's steps at most, so that a fit costs at most max_iter x its
+    # non-zero values: linear in the steps. TSC converges in fewer (about 80 on 300
+    # steps); VFH's overlapping classes at C >= 0.1 would take thousands, for nested
+    # errors within half a point of these on the default dataset.
+    max_iter: int = 100
     intercept_scaling: float = 1.0  # x the root mean square step norm (see above)
     random_state: int = 0  # the order coordinate descent visits the steps in
 
