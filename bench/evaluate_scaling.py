@@ -188,7 +188,7 @@ def real_subsets(db: Path, sizes: list[int]) -> Make:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.evaluate_scaling", description=__doc__)
     parser.add_argument("--sizes", default=",".join(map(str, SIZES)), metavar="N,N,...",
-                        help="synthetic dataset sizes (default: 300,1500,3000)")  # fmt: skip
+                        help="synthetic sizes, '' for none (default: 300,1500,3000)")  # fmt: skip
     parser.add_argument("--libsvm-folds", type=int, default=LIBSVM_FOLDS, metavar="K",
                         help="outer folds LIBSVM runs, of 20 (default: 5)")  # fmt: skip
     parser.add_argument("--liblinear-folds", type=int, default=20, metavar="K",
@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--db-sizes", default="300,750,1500", metavar="N,N,...")
     results.add_option(parser)
     args = parser.parse_args(argv)
-    sizes = [int(n) for n in args.sizes.split(",")]
+    sizes = [int(n) for n in args.sizes.split(",") if n]  # none: only --db's rows
     print("| data | solver | steps | seconds | ms / step | load | how |")
     print("|---|---|---:|---:|---:|---:|---|")
     cache: dict[int, tuple[dict[str, sparse.csr_matrix], NDArray[np.str_]]] = {}
@@ -210,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             cache[n] = synthetic(n, seed=0)
         return cache[n]
 
-    rows = _measure("synthetic", sizes, made, args)
+    rows = _measure("synthetic", sizes, made, args) if sizes else []
     if args.db is not None:
         db_sizes = [int(n) for n in args.db_sizes.split(",")]
         make = real_subsets(args.db, db_sizes)

@@ -11,9 +11,11 @@ LIBSVM = "libsvm"
 LIBLINEAR = "liblinear"
 AUTO = "auto"
 SOLVERS = (AUTO, LIBSVM, LIBLINEAR)
-# From this many steps on, `auto` is LIBLINEAR. Below it LIBSVM's exact fits are cheap
-# (a nested evaluation of TSC and VFH on 1,000 steps ...); above it LIBSVM's N x N Gram
-# matrices and its faster-than-quadratic fits on overlapping classes dominate.
+# From this many steps on, `auto` is LIBLINEAR. Measured (nested TSC + VFH, one worker,
+# bench/evaluate_scaling.py): on the default dataset's 303 steps LIBLINEAR took about 1.9
+# times LIBSVM's time, on the 1,500-step study a third of it; the crossover, log-log
+# interpolated, is near 550 steps. 1,000 keeps the exact path for datasets of the paper's
+# size and a margin beyond, and LIBLINEAR where it is clearly cheaper and its memory linear.
 LIBLINEAR_FROM_STEPS = 1000
 
 
