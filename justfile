@@ -83,6 +83,7 @@ lint:
 bench:
     {{py}} -m bench.simulation
     {{py}} -m bench.logging
+    {{py}} -m bench.record_scaling
     {{py}} -m bench.index
     {{py}} -m bench.features
     {{py}} -m bench.features_scaling

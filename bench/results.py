@@ -1,7 +1,8 @@
 """Machine-readable benchmark results: `bench/results/<name>.json`, each with the machine,
 the versions and the date it was measured on, from which docs/performance.md is made
 (`python -m bench.page`). A benchmark takes `--results DIR` (`add_option`), builds its
-rows with `row` and `at_most` (a figure held to a target), and ends with `report`."""
+rows with `row`, `at_most` and `at_least` (a figure held to a target), and ends with
+`report`."""
 
 from __future__ import annotations
 
@@ -80,15 +81,27 @@ def row(quantity: str, value: float, unit: str, *, what: str | None = None) -> R
     return out
 
 
+def _limit(limit: float, unit: str) -> str:
+    """A target's limit as the page shows it: `5%`, `2 s`, `1.1`."""
+    if unit == "share":
+        return f"{limit:.0%}"
+    return f"{limit:g} {unit}" if unit not in ("ratio", "") else f"{limit:g}"
+
+
 def at_most(
     quantity: str, value: float, limit: float, unit: str = "ratio", *, what: str | None = None
 ) -> Row:
     """A figure held to a target: `row` with `"target": "<= limit"` and whether it was met."""
-    if unit == "share":
-        shown = f"{limit:.0%}"
-    else:
-        shown = f"{limit:g} {unit}" if unit not in ("ratio", "") else f"{limit:g}"
-    return {**row(quantity, value, unit, what=what), "target": f"<= {shown}", "met": value <= limit}
+    target = f"<= {_limit(limit, unit)}"
+    return {**row(quantity, value, unit, what=what), "target": target, "met": value <= limit}
+
+
+def at_least(
+    quantity: str, value: float, limit: float, unit: str = "ratio", *, what: str | None = None
+) -> Row:
+    """`at_most`'s counterpart: `"target": ">= limit"` and whether it was met."""
+    target = f">= {_limit(limit, unit)}"
+    return {**row(quantity, value, unit, what=what), "target": target, "met": value >= limit}
 
 
 def add_option(parser: ArgumentParser) -> None:

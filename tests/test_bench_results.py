@@ -31,6 +31,14 @@ def test_a_figure_within_its_target_is_met_and_one_beyond_it_is_not() -> None:
     assert results.at_most("time", 2.5, 2.0, "s")["target"] == "<= 2 s"
     assert results.at_most("share", 0.04, 0.05, "share", what="w")["target"] == "<= 5%"
     assert results.at_most("difference", 0.0, 1e-3, "")["target"] == "<= 0.001"
+    assert results.at_least("efficiency", 0.95, 0.9) == {
+        "quantity": "efficiency",
+        "value": 0.95,
+        "unit": "ratio",
+        "target": ">= 0.9",
+        "met": True,
+    }
+    assert results.at_least("share", 0.5, 0.9, "share")["met"] is False
 
 
 def test_the_command_line_holds_defaults_and_flags_but_not_the_results_folder(

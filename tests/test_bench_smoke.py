@@ -35,6 +35,7 @@ def tiny_arguments(module: str, recording: Path, scratch: Path) -> list[str]:
     return {
         "bench.simulation": ["--steps", "1", "--max-steps", "1", "--raw-ticks", "24", *results],
         "bench.logging": ["--steps", "1", "--max-steps", "1", "--repeats", "1", *results],
+        "bench.record_scaling": ["--episodes", "2", "--max-steps", "1", *results],
         "bench.index": ["--source", str(recording), "--files", "3", "--repeats", "1", *results],
         "bench.features": ["--steps", "4", "--repeats", "1", "--points", "2000"]
         + ["--source", str(recording), "--files", "2", "--cases", "1", *results],
@@ -55,6 +56,7 @@ FIELDS = {"quantity", "value", "unit", "what", "target", "met"}
 KEY_FIGURES = {
     "bench.simulation": ("perception + policy, share of a step", True),
     "bench.logging": ("record / simulate, wall time", True),
+    "bench.record_scaling": ("Ray scaling efficiency / local workers'", True),
     "bench.index": ("index / decode, CPU time", True),
     "bench.features": ("features per step: TSC, defaults (T=10, 15x11x12)", True),
     "bench.features_scaling": ("ray, 1 CPU / local, 1 worker: steps/s", False),
@@ -68,6 +70,7 @@ KEY_FIGURES = {
 LAST_WORDS = {
     "bench.simulation": "results: ",
     "bench.logging": "record / simulate",
+    "bench.record_scaling": "Ray scaling efficiency",
     "bench.index": "peak memory at 3 files",
     "bench.features": "`knotlog features` on 2 recorded episodes",
     "bench.features_scaling": "ray: overhead per task",
@@ -125,7 +128,16 @@ def test_the_smoke_run_covers_every_benchmark_of_just_bench() -> None:
     assert sorted(modules) == sorted(LAST_WORDS)
 
 
-@pytest.mark.parametrize("module", sorted(LAST_WORDS))
+# Two local Ray instances started, and worker processes four times: over a minute on
+# the 2-core machine, so `just test-all` runs it (tests/test_record_ray.py covers the
+# Ray pool in `just test`).
+SLOW = {"bench.record_scaling"}
+
+
+@pytest.mark.parametrize(
+    "module",
+    [pytest.param(m, marks=pytest.mark.slow) if m in SLOW else m for m in sorted(LAST_WORDS)],
+)
 def test_each_benchmark_runs_to_its_end_at_a_tiny_size(
     module: str, recorded_one_worker: Path, tmp_path: Path
 ) -> None:

@@ -1,0 +1,235 @@
+"""How `knotlog record` scales: `python -m bench.record_scaling [--episodes N] [--max-steps N]`.
+
+Records the same episodes (seed 0, `--episodes` of at most `--max-steps` steps) four
+times in one run: with 1 and 2 local worker processes, and as Ray tasks with 1 and 2
+CPUs, in this order (the machine's load drifts; each speed-up compares runs close in
+time). Each Ray run has a local Ray instance of its own, of 1 or 2 CPUs (its start-up is
+a figure of its own), all of them in a network namespace whose only interface is
+loopback. Each configuration drives the recording exactly as
+`knotlog record` does (`dispatch.record_scheduled` on a `workers.Pool` or a
+`ray_workers.RayPool`), and its files must be byte-identical to the others'.
+
+Per configuration: the time to the first finished episode (worker processes started, the
+simulator imported, one episode), the steady state (steps of the episodes finished after
+the first, over the time from the first to the last) and the wall time. Then the
+speed-ups from 1 to 2, the scaling efficiency of Ray against local workers' (target >=
+0.9) and Ray's overhead per task (its seconds per episode at 1 CPU less local's). Writes
+bench/results/record_scaling.json (`bench.results`; `--results DIR` writes there instead).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from bench import results
+from bench.results import at_least, row
+from bench.table import figures
+
+REPO = Path(__file__).resolve().parents[1]
+TARGET_EFFICIENCY = 0.9  # Ray's scaling efficiency over local workers', 1 -> 2 CPUs
+CONFIGURATIONS = (("local", 1), ("ray", 1), ("local", 2), ("ray", 2))
+RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Timing:
+    """One configuration's recording: when each episode finished (s from the start) and
+    how many steps it held, the wall time, and a digest of the files."""
+
+    kind: str
+    cpus: int
+    finished: list[tuple[float, int]]
+    wall_s: float
+    digest: str
+    start_up_s: float = 0.0  # Ray's: its instance started and checked, before the pool
+
+    @property
+    def label(self) -> str:
+        return f"{'local workers' if self.kind == 'local' else 'Ray CPUs'}: {self.cpus}"
+
+    @property
+    def steps(self) -> int:
+        return sum(steps for _, steps in self.finished)
+
+    @property
+    def first_s(self) -> float:
+        return min(t for t, _ in self.finished)
+
+    @property
+    def steady_steps_per_s(self) -> float:
+        """Steps of the episodes finished after the first, over the first to the last."""
+        (first, _), *rest = sorted(self.finished)
+        span = max(rest[-1][0] - first, 1e-9) if rest else 1e-9
+        return sum(steps for _, steps in rest) / span
+
+    @property
+    def steady_s_per_episode(self) -> float:
+        times = sorted(t for t, _ in self.finished)
+        return (times[-1] - times[0]) / max(len(times) - 1, 1)
+
+
+def _digest(out: Path) -> str:
+    sha = hashlib.sha256()
+    for path in sorted(out.glob("*.mcap")):
+        sha.update(path.name.encode() + path.read_bytes())
+    return sha.hexdigest()
+
+
+def _record(config: Any, pool: Any, *, kind: str, cpus: int, episodes: int) -> Timing:
+    from knotlog.recorder.log.dispatch import record_scheduled
+    from knotlog.recorder.log.schedule import Schedule
+
+    finished: list[tuple[float, int]] = []
+    start = time.perf_counter()
+    record_scheduled(
+        Schedule(steps=None, episodes=episodes),
+        pool,
+        on_step=lambda index, result: None,
+        on_done=lambda done: finished.append((time.perf_counter() - start, done.steps)),
+    )
+    wall = time.perf_counter() - start
+    return Timing(kind, cpus, finished, wall, _digest(config.out))
+
+
+def drive(episodes: int, max_steps: int, scratch: Path) -> list[dict[str, Any]]:
+    """The four recordings, in this process (inside the namespace), each Ray one on a
+    local Ray instance of its own: their timings."""
+    from knotlog.core.cluster import LOCAL, ray_session
+    from knotlog.recorder.log.ray_workers import RayPool
+    from knotlog.recorder.log.recording import RecordConfig
+    from knotlog.recorder.log.workers import Pool
+    from knotlog.recorder.simulator_import import simulator_import
+
+    with simulator_import():
+        from knotlog.recorder.records import EpisodeSettings
+
+    timings = []
+    for kind, cpus in CONFIGURATIONS:
+        out = scratch / f"{kind}-{cpus}"
+        out.mkdir()
+        config = RecordConfig(out, 0, EpisodeSettings(max_steps=max_steps))
+        if kind == "local":
+            timing = _record(config, Pool(config, cpus), kind=kind, cpus=cpus, episodes=episodes)
+        else:
+            start = time.perf_counter()
+            with ray_session(LOCAL, local_cpus=cpus) as session:
+                start_up = time.perf_counter() - start
+                pool = RayPool(session, config)
+                timing = _record(config, pool, kind=kind, cpus=cpus, episodes=episodes)
+            timing = dataclasses.replace(timing, start_up_s=start_up)
+        timings.append(dataclasses.asdict(timing))
+    return timings
+
+
+def _in_namespace(args: list[str]) -> list[str]:
+    """`args` run in a new network namespace with loopback up (Ray must not listen on
+    this machine's interfaces): as root, or in a user namespace of one's own."""
+    script = 'ip link set lo up && exec "$@"'
+    for unshare in (["unshare", "-n"], ["unshare", "-r", "-n"]):
+        probe = subprocess.run([*unshare, "true"], capture_output=True, check=False)
+        if probe.returncode == 0:
+            return [*unshare, "sh", "-c", script, "sh", *args]
+    raise SystemExit("bench.record_scaling: cannot make a network namespace (unshare -n)")
+
+
+def measure(episodes: int, max_steps: int) -> list[Timing]:
+    """Run `drive` in a namespace and return its timings."""
+    scratch = Path(tempfile.mkdtemp(prefix="knotlog-bench-"))
+    try:
+        answer = scratch / "timings.json"
+        driver = [sys.executable, "-m", "bench.record_scaling", "--drive", str(answer)]
+        options = ["--episodes", str(episodes), "--max-steps", str(max_steps)]
+        subprocess.run(_in_namespace([*driver, *options]), cwd=REPO, check=True,
+                       env={**os.environ, **RAY_ENV}, stdout=subprocess.DEVNULL)  # fmt: skip
+        measured = json.loads(answer.read_text())
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    timings = [Timing(**{**t, "finished": [tuple(f) for f in t["finished"]]}) for t in measured]
+    if len({t.digest for t in timings}) != 1:
+        raise SystemExit("bench.record_scaling: the configurations recorded different files")
+    return timings
+
+
+def result_rows(episodes: int, max_steps: int, timings: list[Timing]) -> list[results.Row]:
+    by = {(t.kind, t.cpus): t for t in timings}
+    local_up = by["local", 2].steady_steps_per_s / by["local", 1].steady_steps_per_s
+    ray_up = by["ray", 2].steady_steps_per_s / by["ray", 1].steady_steps_per_s
+    overhead = by["ray", 1].steady_s_per_episode - by["local", 1].steady_s_per_episode
+    rows = [
+        row("episodes", episodes, "episodes", what=f"seed 0, at most {max_steps} steps each"),
+        row("steps per configuration", timings[0].steps, "steps"),
+    ]
+    for t in timings:
+        if t.kind == "ray":
+            rows.append(row(f"{t.label}, Ray instance start-up", t.start_up_s, "s",
+                            what="ray.init and the workers' knotlog checked"))  # fmt: skip
+        rows += [
+            row(f"{t.label}, to the first episode", t.first_s, "s",
+                what="workers started, simulator imported, one episode"),
+            row(f"{t.label}, steady state", t.steady_steps_per_s, "steps/s",
+                what="after the first episode"),
+            row(f"{t.label}, wall time", t.wall_s, "s"),
+        ]  # fmt: skip
+    rows += [
+        row("local workers: speed-up 1 -> 2", local_up, "ratio", what="steady state"),
+        row("Ray: speed-up 1 -> 2 CPUs", ray_up, "ratio", what="steady state"),
+        at_least("Ray scaling efficiency / local workers'", ray_up / local_up,
+                 TARGET_EFFICIENCY, what="ratio of the two speed-ups"),
+        row("Ray overhead per task", overhead, "s", what="s per episode at 1 CPU, less local's"),
+        row("Ray overhead per task, share of an episode",
+            overhead / by["local", 1].steady_s_per_episode, "share"),
+    ]  # fmt: skip
+    return rows
+
+
+def report(rows: list[results.Row]) -> Table:
+    table = figures("`knotlog record`: local workers against Ray tasks, 1 and 2 CPUs")
+    for r in rows:
+        value = r["value"]
+        shown = f"{value:.1%}" if r["unit"] == "share" else f"{value:,.3g} {r['unit']}"
+        note = r.get("what", "")
+        if "target" in r:
+            note = f"{'meets' if r['met'] else 'MISSES'} target {r['target']}; {note}"
+        table.add_row(r["quantity"], shown, note)
+    return table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.record_scaling", description=__doc__)
+    parser.add_argument("--episodes", type=int, default=20, metavar="N", help="default: 20")
+    parser.add_argument("--max-steps", type=int, default=4, metavar="N", help="default: 4")
+    parser.add_argument("--drive", type=Path, metavar="FILE", help=argparse.SUPPRESS)
+    results.add_option(parser)
+    args = parser.parse_args(argv)
+    if min(args.episodes, args.max_steps) <= 0:
+        parser.error("--episodes and --max-steps must be positive")
+    if args.drive is not None:  # the recordings themselves, inside the namespace
+        with tempfile.TemporaryDirectory(dir=args.drive.parent) as scratch:
+            measured = drive(args.episodes, args.max_steps, Path(scratch))
+        args.drive.write_text(json.dumps(measured))
+        return 0
+    timings = measure(args.episodes, args.max_steps)
+    rows = result_rows(args.episodes, args.max_steps, timings)
+    Console().print(report(rows))
+    (headline,) = (r for r in rows if "target" in r)
+    print(f"{headline['quantity']}: {headline['value']:.3f} (target {headline['target']})")
+    results.report("record_scaling", rows, prog=parser.prog, args=args)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
