@@ -83,7 +83,9 @@ def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RayS
     ray = import_ray()
     options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False}
     if address == LOCAL:
-        options |= {"num_cpus": local_cpus, "include_dashboard": False}
+        # "local": a new instance even where `ray start` ran or RAY_ADDRESS is set (with
+        # no address, ray.init would join that cluster instead).
+        options |= {"address": "local", "num_cpus": local_cpus, "include_dashboard": False}
     else:
         options["address"] = address
     where = "a local Ray instance" if address == LOCAL else f"the Ray cluster at {address}"
