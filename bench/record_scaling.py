@@ -1,20 +1,22 @@
-"""How `knotlog record` scales: `python -m bench.record_scaling [--episodes N] [--max-steps N]`.
+"""How `knotlog record` scales: `python -m bench.record_scaling [--episodes N] [--max-steps N]
+[--passes P]`.
 
-Records the same episodes (seed 0, `--episodes` of at most `--max-steps` steps) four
-times in one run: with 1 and 2 local worker processes, and as Ray tasks with 1 and 2
-CPUs, in this order (the machine's load drifts; each speed-up compares runs close in
-time). Each Ray run has a local Ray instance of its own, of 1 or 2 CPUs (its start-up is
-a figure of its own), all of them in a network namespace whose only interface is
-loopback. Each configuration drives the recording exactly as
-`knotlog record` does (`dispatch.record_scheduled` on a `workers.Pool` or a
-`ray_workers.RayPool`), and its files must be byte-identical to the others'.
+Records the same episodes (seed 0, `--episodes` of at most `--max-steps` steps) with 1
+and 2 local worker processes and as Ray tasks with 1 and 2 CPUs, all in one run: each
+pass records them once per configuration, the passes alternately in this order and
+backwards, so that a load drifting over the run weighs on every configuration alike.
+Each Ray recording has a local Ray instance of its own, of 1 or 2 CPUs (its start-up is
+a figure of its own), all in a network namespace whose only interface is loopback. Each
+recording is driven as `knotlog record` drives it (`dispatch.record_scheduled` on a
+`workers.Pool` or a `ray_workers.RayPool`), and all must give the same files.
 
 Per configuration: the time to the first finished episode (worker processes started, the
 simulator imported, one episode), the steady state (steps of the episodes finished after
-the first, over the time from the first to the last) and the wall time. Then the
-speed-ups from 1 to 2, the scaling efficiency of Ray against local workers' (target >=
-0.9) and Ray's overhead per task (its seconds per episode at 1 CPU less local's). Writes
-bench/results/record_scaling.json (`bench.results`; `--results DIR` writes there instead).
+the first, over the time from the first to the last, summed over the passes) and the
+wall time. Then the speed-ups from 1 to 2, the scaling efficiency of Ray against local
+workers' (the ratio of the speed-ups, target >= 0.9) and Ray's overhead per task (its
+seconds per episode at 1 CPU less local's). Writes bench/results/record_scaling.json
+(`bench.results`; `--results DIR` writes there instead).
 """
 
 from __future__ import annotations
@@ -47,8 +49,8 @@ RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
 
 @dataclasses.dataclass(frozen=True)
 class Timing:
-    """One configuration's recording: when each episode finished (s from the start) and
-    how many steps it held, the wall time, and a digest of the files."""
+    """One recording: when each episode finished (s from the start) and how many steps
+    it held, the wall time, a digest of the files, and (Ray) the instance's start-up."""
 
     kind: str
     cpus: int
@@ -58,28 +60,54 @@ class Timing:
     start_up_s: float = 0.0  # Ray's: its instance started and checked, before the pool
 
     @property
+    def steady(self) -> tuple[int, int, float]:
+        """(episodes, steps) finished after the first episode, and the seconds from the
+        first to the last: the steady state, once the workers have started."""
+        (first, _), *rest = sorted(self.finished)
+        return len(rest), sum(steps for _, steps in rest), rest[-1][0] - first if rest else 0.0
+
+
+def _mean(values: list[float]) -> float:
+    return sum(values) / len(values)
+
+
+@dataclasses.dataclass(frozen=True)
+class Configuration:
+    """A configuration's recordings, one per pass, taken together."""
+
+    kind: str
+    cpus: int
+    passes: list[Timing]
+
+    @property
     def label(self) -> str:
         return f"{'local workers' if self.kind == 'local' else 'Ray CPUs'}: {self.cpus}"
 
     @property
     def steps(self) -> int:
-        return sum(steps for _, steps in self.finished)
+        return sum(steps for t in self.passes for _, steps in t.finished)
 
     @property
     def first_s(self) -> float:
-        return min(t for t, _ in self.finished)
+        return _mean([min(f for f, _ in t.finished) for t in self.passes])
+
+    @property
+    def wall_s(self) -> float:
+        return _mean([t.wall_s for t in self.passes])
+
+    @property
+    def start_up_s(self) -> float:
+        return _mean([t.start_up_s for t in self.passes])
 
     @property
     def steady_steps_per_s(self) -> float:
-        """Steps of the episodes finished after the first, over the first to the last."""
-        (first, _), *rest = sorted(self.finished)
-        span = max(rest[-1][0] - first, 1e-9) if rest else 1e-9
-        return sum(steps for _, steps in rest) / span
+        steady = [t.steady for t in self.passes]
+        return sum(steps for _, steps, _ in steady) / max(sum(s for _, _, s in steady), 1e-9)
 
     @property
     def steady_s_per_episode(self) -> float:
-        times = sorted(t for t, _ in self.finished)
-        return (times[-1] - times[0]) / max(len(times) - 1, 1)
+        steady = [t.steady for t in self.passes]
+        return sum(s for _, _, s in steady) / max(sum(n for n, _, _ in steady), 1)
 
 
 def _digest(out: Path) -> str:
@@ -105,9 +133,9 @@ def _record(config: Any, pool: Any, *, kind: str, cpus: int, episodes: int) -> T
     return Timing(kind, cpus, finished, wall, _digest(config.out))
 
 
-def drive(episodes: int, max_steps: int, scratch: Path) -> list[dict[str, Any]]:
-    """The four recordings, in this process (inside the namespace), each Ray one on a
-    local Ray instance of its own: their timings."""
+def drive(episodes: int, max_steps: int, passes: int, scratch: Path) -> list[dict[str, Any]]:
+    """The four recordings of each pass, in this process (inside the namespace), each Ray
+    one on a local Ray instance of its own: their timings."""
     from knotlog.core.cluster import LOCAL, ray_session
     from knotlog.recorder.log.ray_workers import RayPool
     from knotlog.recorder.log.recording import RecordConfig
@@ -118,20 +146,23 @@ def drive(episodes: int, max_steps: int, scratch: Path) -> list[dict[str, Any]]:
         from knotlog.recorder.records import EpisodeSettings
 
     timings = []
-    for kind, cpus in CONFIGURATIONS:
-        out = scratch / f"{kind}-{cpus}"
-        out.mkdir()
-        config = RecordConfig(out, 0, EpisodeSettings(max_steps=max_steps))
-        if kind == "local":
-            timing = _record(config, Pool(config, cpus), kind=kind, cpus=cpus, episodes=episodes)
-        else:
-            start = time.perf_counter()
-            with ray_session(LOCAL, local_cpus=cpus) as session:
-                start_up = time.perf_counter() - start
-                pool = RayPool(session, config)
+    for repeat in range(passes):  # forwards, then backwards: a drifting load cancels out
+        order = CONFIGURATIONS if repeat % 2 == 0 else CONFIGURATIONS[::-1]
+        for kind, cpus in order:
+            out = scratch / f"{kind}-{cpus}-{repeat}"
+            out.mkdir()
+            config = RecordConfig(out, 0, EpisodeSettings(max_steps=max_steps))
+            if kind == "local":
+                pool: Any = Pool(config, cpus)
                 timing = _record(config, pool, kind=kind, cpus=cpus, episodes=episodes)
-            timing = dataclasses.replace(timing, start_up_s=start_up)
-        timings.append(dataclasses.asdict(timing))
+            else:
+                start = time.perf_counter()
+                with ray_session(LOCAL, local_cpus=cpus) as session:
+                    start_up = time.perf_counter() - start
+                    pool = RayPool(session, config)
+                    timing = _record(config, pool, kind=kind, cpus=cpus, episodes=episodes)
+                timing = dataclasses.replace(timing, start_up_s=start_up)
+            timings.append(dataclasses.asdict(timing))
     return timings
 
 
@@ -146,13 +177,13 @@ def _in_namespace(args: list[str]) -> list[str]:
     raise SystemExit("bench.record_scaling: cannot make a network namespace (unshare -n)")
 
 
-def measure(episodes: int, max_steps: int) -> list[Timing]:
-    """Run `drive` in a namespace and return its timings."""
+def measure(episodes: int, max_steps: int, passes: int) -> list[Configuration]:
+    """Run `drive` in a namespace; the configurations, in their first pass's order."""
     scratch = Path(tempfile.mkdtemp(prefix="knotlog-bench-"))
     try:
         answer = scratch / "timings.json"
         driver = [sys.executable, "-m", "bench.record_scaling", "--drive", str(answer)]
-        options = ["--episodes", str(episodes), "--max-steps", str(max_steps)]
+        options = [f"--episodes={episodes}", f"--max-steps={max_steps}", f"--passes={passes}"]
         subprocess.run(_in_namespace([*driver, *options]), cwd=REPO, check=True,
                        env={**os.environ, **RAY_ENV}, stdout=subprocess.DEVNULL)  # fmt: skip
         measured = json.loads(answer.read_text())
@@ -161,19 +192,25 @@ def measure(episodes: int, max_steps: int) -> list[Timing]:
     timings = [Timing(**{**t, "finished": [tuple(f) for f in t["finished"]]}) for t in measured]
     if len({t.digest for t in timings}) != 1:
         raise SystemExit("bench.record_scaling: the configurations recorded different files")
-    return timings
+    return [
+        Configuration(kind, cpus, [t for t in timings if (t.kind, t.cpus) == (kind, cpus)])
+        for kind, cpus in CONFIGURATIONS
+    ]
 
 
-def result_rows(episodes: int, max_steps: int, timings: list[Timing]) -> list[results.Row]:
-    by = {(t.kind, t.cpus): t for t in timings}
+def result_rows(
+    episodes: int, max_steps: int, passes: int, configurations: list[Configuration]
+) -> list[results.Row]:
+    by = {(c.kind, c.cpus): c for c in configurations}
     local_up = by["local", 2].steady_steps_per_s / by["local", 1].steady_steps_per_s
     ray_up = by["ray", 2].steady_steps_per_s / by["ray", 1].steady_steps_per_s
     overhead = by["ray", 1].steady_s_per_episode - by["local", 1].steady_s_per_episode
     rows = [
         row("episodes", episodes, "episodes", what=f"seed 0, at most {max_steps} steps each"),
-        row("steps per configuration", timings[0].steps, "steps"),
+        row("passes", passes, "passes", what="each configuration recorded them once a pass"),
+        row("steps per configuration", configurations[0].steps, "steps", what="all passes"),
     ]
-    for t in timings:
+    for t in configurations:
         if t.kind == "ray":
             rows.append(row(f"{t.label}, Ray instance start-up", t.start_up_s, "s",
                             what="ray.init and the workers' knotlog checked"))  # fmt: skip
@@ -182,7 +219,7 @@ def result_rows(episodes: int, max_steps: int, timings: list[Timing]) -> list[re
                 what="workers started, simulator imported, one episode"),
             row(f"{t.label}, steady state", t.steady_steps_per_s, "steps/s",
                 what="after the first episode"),
-            row(f"{t.label}, wall time", t.wall_s, "s"),
+            row(f"{t.label}, wall time", t.wall_s, "s", what="mean of the passes"),
         ]  # fmt: skip
     rows += [
         row("local workers: speed-up 1 -> 2", local_up, "ratio", what="steady state"),
@@ -210,20 +247,21 @@ def report(rows: list[results.Row]) -> Table:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.record_scaling", description=__doc__)
-    parser.add_argument("--episodes", type=int, default=20, metavar="N", help="default: 20")
+    parser.add_argument("--episodes", type=int, default=10, metavar="N", help="default: 10")
     parser.add_argument("--max-steps", type=int, default=4, metavar="N", help="default: 4")
+    parser.add_argument("--passes", type=int, default=2, metavar="P", help="default: 2")
     parser.add_argument("--drive", type=Path, metavar="FILE", help=argparse.SUPPRESS)
     results.add_option(parser)
     args = parser.parse_args(argv)
-    if min(args.episodes, args.max_steps) <= 0:
-        parser.error("--episodes and --max-steps must be positive")
+    if min(args.max_steps, args.passes) <= 0 or args.episodes < 2:
+        parser.error("--max-steps and --passes must be positive, --episodes at least 2")
     if args.drive is not None:  # the recordings themselves, inside the namespace
         with tempfile.TemporaryDirectory(dir=args.drive.parent) as scratch:
-            measured = drive(args.episodes, args.max_steps, Path(scratch))
+            measured = drive(args.episodes, args.max_steps, args.passes, Path(scratch))
         args.drive.write_text(json.dumps(measured))
         return 0
-    timings = measure(args.episodes, args.max_steps)
-    rows = result_rows(args.episodes, args.max_steps, timings)
+    configurations = measure(args.episodes, args.max_steps, args.passes)
+    rows = result_rows(args.episodes, args.max_steps, args.passes, configurations)
     Console().print(report(rows))
     (headline,) = (r for r in rows if "target" in r)
     print(f"{headline['quantity']}: {headline['value']:.3f} (target {headline['target']})")

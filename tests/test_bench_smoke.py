@@ -35,7 +35,7 @@ def tiny_arguments(module: str, recording: Path, scratch: Path) -> list[str]:
     return {
         "bench.simulation": ["--steps", "1", "--max-steps", "1", "--raw-ticks", "24", *results],
         "bench.logging": ["--steps", "1", "--max-steps", "1", "--repeats", "1", *results],
-        "bench.record_scaling": ["--episodes", "2", "--max-steps", "1", *results],
+        "bench.record_scaling": ["--episodes", "2", "--max-steps", "1", "--passes", "1", *results],
         "bench.index": ["--source", str(recording), "--files", "3", "--repeats", "1", *results],
         "bench.features": ["--steps", "4", "--repeats", "1", "--points", "2000"]
         + ["--source", str(recording), "--files", "2", "--cases", "1", *results],
