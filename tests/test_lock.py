@@ -3,6 +3,7 @@ every requirement pinned within its range, and nothing pinned that no requiremen
 
 from __future__ import annotations
 
+import re
 import tomllib
 from importlib import metadata
 
@@ -26,9 +27,18 @@ def pins(name: str) -> dict[str, str]:
     return found
 
 
+def setup_extras() -> list[str]:
+    """The extras `.ci/setup` installs (`-e ".[dev,ray]"`)."""
+    found = re.search(r'-e "\.\[([a-z,]+)\]"', (REPO / ".ci" / "setup").read_text())
+    assert found, ".ci/setup installs the project with no extras"
+    return found[1].split(",")
+
+
 def project_requirements() -> list[Requirement]:
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
-    texts = [*project["dependencies"], *project["optional-dependencies"]["dev"]]
+    texts = list(project["dependencies"])
+    for extra in setup_extras():
+        texts += project["optional-dependencies"][extra]
     return [Requirement(text) for text in texts]
 
 
