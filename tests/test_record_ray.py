@@ -9,6 +9,7 @@ import filecmp
 import os
 import shutil
 import signal
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -98,8 +99,18 @@ def running_task_on(cluster: RayCluster, node: int) -> bool:
     return False
 
 
+@pytest.fixture
+def node_tmpdir(monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """TMPDIR of the nodes about to start, removed at the end: the task a lost node was
+    running leaves its temporary folder behind (short: Ray's sockets may live there)."""
+    folder = Path(tempfile.mkdtemp(prefix="kt-", dir="/tmp"))
+    monkeypatch.setenv("TMPDIR", str(folder))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
+
+
 def test_a_node_lost_mid_recording_is_one_warning_and_the_files_stay_the_same(
-    recorded_by_one_worker: Path, tmp_path: Path
+    recorded_by_one_worker: Path, tmp_path: Path, node_tmpdir: Path
 ) -> None:
     out = tmp_path / "logs"
     with ray_cluster(nodes=2) as cluster:
