@@ -128,10 +128,11 @@ def test_the_smoke_run_covers_every_benchmark_of_just_bench() -> None:
     assert sorted(modules) == sorted(LAST_WORDS)
 
 
-# Two local Ray instances started, and worker processes four times: over a minute on
-# the 2-core machine, so `just test-all` runs it (tests/test_record_ray.py covers the
-# Ray pool in `just test`).
-SLOW = {"bench.record_scaling"}
+# Two local Ray instances started each, and worker processes four times: over half a
+# minute to over a minute on the 2-core machine, so `just test-all` runs them
+# (tests/test_record_ray.py and tests/test_features_ray.py cover the Ray paths in
+# `just test`).
+SLOW = {"bench.record_scaling", "bench.features_scaling"}
 
 
 @pytest.mark.parametrize(
