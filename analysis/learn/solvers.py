@@ -11,11 +11,11 @@ LIBSVM = "libsvm"
 LIBLINEAR = "liblinear"
 AUTO = "auto"
 SOLVERS = (AUTO, LIBSVM, LIBLINEAR)
-# From this many steps on, `auto` is LIBLINEAR. Measured (nested TSC + VFH, one worker,
-# bench/evaluate_scaling.py): on the default dataset's 303 steps LIBLINEAR took about 1.9
-# times LIBSVM's time, on the 1,500-step study a third of it; the crossover, log-log
-# interpolated, is near 550 steps. 1,000 keeps the exact path for datasets of the paper's
-# size and a margin beyond, and LIBLINEAR where it is clearly cheaper and its memory linear.
+# From this many steps on, `auto` is LIBLINEAR. Measured on stratified subsets of the
+# 1,500-step study (nested TSC + VFH, one worker, bench/evaluate_scaling.py): LIBLINEAR
+# took 2.2 times LIBSVM's time at 300 steps, 2.3 times at 750, 0.77 times at 1,500 (0.34
+# in a second run); the crossover lies between 750 and 1,500. 1,000 keeps the exact path
+# for datasets of the paper's size, LIBLINEAR where it is cheaper and its memory linear.
 LIBLINEAR_FROM_STEPS = 1000
 
 
