@@ -34,12 +34,14 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 from rich.console import Console
 
 from bench import results
 from bench.results import row
 from bench.table import figures
 from knotlog.analysis.features import store
+from knotlog.analysis.features.vectors import FEATURES_SCHEMA
 from tests.index_support import arrow_rows
 
 REPO = Path(__file__).resolve().parents[1]
@@ -108,13 +110,16 @@ def features_table(db: Path) -> pa.Table:
 
 def same_rows(a: pa.Table, b: pa.Table) -> bool:
     """Row for row in the order stored, the vectors' values compared as bytes."""
-    vectors = [t.column("vector").combine_chunks() for t in (a, b)]
-    same_bytes = np.asarray(vectors[0].values).tobytes() == np.asarray(vectors[1].values).tobytes()
-    return (
-        a.drop_columns("vector").equals(b.drop_columns("vector"))
-        and same_bytes
-        and (vectors[0].offsets.equals(vectors[1].offsets))
-    )
+    lists = ("vector_indices", "vector_values")
+
+    def as_bytes(t: pa.Table, name: str) -> tuple[bytes, bytes, bytes]:
+        column = t.column(name).combine_chunks()
+        flat = pc.list_flatten(column).to_numpy(zero_copy_only=False)
+        lengths = pc.fill_null(pc.list_value_length(column), -1).to_numpy(zero_copy_only=False)
+        return flat.tobytes(), lengths.tobytes(), flat.dtype.str.encode()
+
+    same = all(as_bytes(a, name) == as_bytes(b, name) for name in lists)
+    return a.drop_columns(list(lists)).equals(b.drop_columns(list(lists))) and same
 
 
 def write_rate(reference: pa.Table, index: Path) -> float:
@@ -122,7 +127,7 @@ def write_rate(reference: pa.Table, index: Path) -> float:
     transaction, as the driver does."""
     db = index.with_name("write.duckdb")
     shutil.copyfile(index, db)
-    rows = reference.cast(store.FEATURES_SCHEMA)
+    rows = reference.select(FEATURES_SCHEMA.names).cast(FEATURES_SCHEMA)
     ids = rows.column("episode_id").to_numpy()
     bounds = np.flatnonzero(np.diff(ids)) + 1
     episodes = [
@@ -174,7 +179,11 @@ def measure(args: argparse.Namespace) -> Measured:
         local, ray = (run_case(index, OVERHEAD_KIND, way, 1) for way in ("local", "ray"))
         write_s = write_rate(reference, index)
         table_bytes = cases[0].db.stat().st_size - index.stat().st_size
-    sizes = reference.column("n_values").to_numpy().astype(np.int64) * 8
+    stored = (  # positions int32, values float64
+        pc.fill_null(pc.list_value_length(reference.column(name)), 0).to_numpy() * width
+        for name, width in (("vector_indices", 4), ("vector_values", 8))
+    )
+    sizes = sum(stored)
     kinds = reference.column("kind").to_numpy(zero_copy_only=False)
     vector_bytes = {k: float(sizes[kinds == k].mean()) for k in args.kinds.split(",")}
     n_steps = int((kinds == kinds[0]).sum())  # a row per step of each kind

@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow as pa
 
 from knotlog.analysis import feature_kinds
-from knotlog.analysis.features import store
+from knotlog.analysis.features.vectors import FEATURES_DDL
 from knotlog.analysis.index import tables
 from knotlog.analysis.model import modelfile
 from knotlog.analysis.model.train import Trained, train
@@ -29,7 +29,7 @@ def synthetic_index(
     con = duckdb.connect(str(db))
     for table in (tables.EPISODES, tables.STEPS, tables.TRAJECTORIES):
         con.execute(table.ddl())
-    con.execute(store.FEATURES_DDL)
+    con.execute(FEATURES_DDL)
     episodes = [
         {"episode_id": e, "path": f"episode-{e}.mcap", "seed": e, "content_hash": f"hash{e}"}
         for e in range(n_steps // PER_EPISODE)
@@ -87,7 +87,8 @@ def add_features(
     params = (feature_kinds.estimator_hash(kind, estimator), feature_kinds.params_json(estimator))
     con = duckdb.connect(str(db))
     con.executemany(
-        "INSERT INTO features VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+        "INSERT INTO features (episode_id, step, kind, params_hash, params, content_hash, "
+        "n_values, vector_values) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",  # dense rows
         [
             [e, s, kind, *params, f"hash{e}", n_features, X[i].tolist()]
             for i, (e, s) in enumerate(_keys(len(y)))

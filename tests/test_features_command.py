@@ -55,7 +55,9 @@ def expected_hash(kind: str, params: dict[str, object]) -> str:
 
 def vectors(db: Path) -> list[tuple[object, ...]]:
     return rows(
-        db, "SELECT episode_id, step, kind, params_hash, vector FROM features ORDER BY 1, 2, 3"
+        db,
+        "SELECT episode_id, step, kind, params_hash, vector_indices, vector_values "
+        "FROM features ORDER BY 1, 2, 3",
     )
 
 
@@ -77,8 +79,9 @@ def test_one_row_per_step_and_kind(from_files: Path) -> None:
     got = rows(
         from_files,
         "SELECT kind, count(*), count(DISTINCT (episode_id, step)), min(n_values), "
-        "max(n_values), min(len(vector)), max(len(vector)), count(DISTINCT params_hash) "
-        "FROM features GROUP BY kind ORDER BY kind",
+        "max(n_values), min(len(v)), max(len(v)), count(DISTINCT params_hash) FROM "
+        "(SELECT *, dense_vector(n_values, vector_indices, vector_values) AS v FROM features) "
+        "GROUP BY kind ORDER BY kind",
     )
     assert got == [
         ("traj", n_steps, n_steps, TRAJ_DEFAULT, TRAJ_DEFAULT, TRAJ_DEFAULT, TRAJ_DEFAULT, 1),
@@ -98,8 +101,15 @@ def test_one_row_per_step_and_kind(from_files: Path) -> None:
         "tsc": expected_hash("tsc", tsc_params),
         "traj": expected_hash("traj", traj_params),
     }
+    # Shape contexts are mostly zeros: every TSC row is stored as its non-zero values.
+    ((all_sparse, longest),) = rows(
+        from_files,
+        "SELECT bool_and(vector_indices IS NOT NULL), max(len(vector_values)) "
+        "FROM features WHERE kind = 'tsc'",
+    )
+    assert all_sparse and longest < TSC_DEFAULT // 10
     # The scene is in the vectors: every step's TSC has non-zero bins.
-    assert rows(from_files, "SELECT min(list_count(list_filter(vector, lambda v: v != 0))) "
+    assert rows(from_files, "SELECT min(len(list_filter(vector_values, lambda v: v != 0))) "
                 "FROM features WHERE kind = 'tsc'")[0][0] > 0  # fmt: skip
 
 
@@ -118,7 +128,7 @@ def test_second_run_computes_nothing_and_new_parameters_recompute(
     changed = features(db, "--kind", "tsc,traj", "--param", "tsc.T=3")
     assert changed.returncode == 0, changed.stderr
     assert computed(changed.stdout) == f"{n_steps} (tsc {n_steps}, traj 0)"
-    lengths = rows(db, "SELECT kind, min(len(vector)), max(len(vector)), count(*) "
+    lengths = rows(db, "SELECT kind, min(n_values), max(n_values), count(*) "
                    "FROM features GROUP BY kind ORDER BY kind")  # fmt: skip
     assert lengths == [
         ("traj", TRAJ_DEFAULT, TRAJ_DEFAULT, n_steps),

@@ -111,9 +111,12 @@ def test_a_failed_task_is_one_line_and_the_episodes_written_stay(
     (line,) = [line for line in done.stderr.splitlines() if line.startswith("knotlog: ")]
     assert line.startswith(f"knotlog: {damaged}: truncated or unfinished MCAP file")
     assert "Traceback" not in done.stderr
-    want = "SELECT episode_id, step, vector FROM features WHERE kind = 'traj' ORDER BY 1, 2"
+    want = (
+        "SELECT episode_id, step, vector_indices, vector_values FROM features "
+        "WHERE kind = 'traj' ORDER BY 1, 2"
+    )
     written, whole = rows(db, want), rows(reference, want)
-    episodes = {episode for episode, _, _ in written}
+    episodes = {episode for episode, *_ in written}
     assert written == [row for row in whole if row[0] in episodes]  # whole episodes only
     (damaged_id,) = rows(db, f"SELECT episode_id FROM episodes WHERE path = '{damaged.name}'")[0]
     assert damaged_id not in episodes

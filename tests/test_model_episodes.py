@@ -81,7 +81,8 @@ def test_an_episode_files_features_are_the_index_features(
         X = episode_features(episode, model.kind, estimator)
         stored = rows(
             db,
-            "SELECT f.vector FROM features f JOIN episodes e USING (episode_id) "
+            "SELECT dense_vector(f.n_values, f.vector_indices, f.vector_values) "
+            "FROM features f JOIN episodes e USING (episode_id) "
             "WHERE e.path = ? ORDER BY f.step",
             [path.name],
         )

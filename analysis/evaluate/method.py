@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from knotlog.analysis.evaluate.evaluation import Evaluation
-from knotlog.analysis.evaluate.prepared import SPARSE_BELOW
 from knotlog.analysis.evaluate.settings import PAPER_90_10_C, PAPER_LOOCV_C, PAPER_RUNS
+from knotlog.analysis.learn.matrices import SPARSE_BELOW
 from knotlog.analysis.learn.solvers import LIBLINEAR
 
 SECTIONS = {

@@ -15,13 +15,10 @@ from sklearn.pipeline import Pipeline
 
 from knotlog.analysis.learn.dataset import Block, Dataset
 from knotlog.analysis.learn.linear import make_linear_svm
+from knotlog.analysis.learn.matrices import SPARSE_BELOW, dense, fill
 from knotlog.analysis.learn.solvers import LIBLINEAR, LIBSVM, LinearSettings
 from knotlog.analysis.learn.span import span_coordinates
 from knotlog.analysis.learn.svm import make_gram_svm
-
-# LIBLINEAR's input is CSR below this share of non-zero values: then CSR's 12 bytes per
-# value (float64 and int32 index) take less than 8 per cell, and a pass less time.
-SPARSE_BELOW = 0.5
 
 
 @dataclass(frozen=True)
@@ -39,19 +36,17 @@ def prepare(dataset: Dataset, names: tuple[str, ...], solver: str = LIBSVM) -> d
         matrix = dataset.features[name]
         n_features = matrix.values.shape[1]
         if solver == LIBLINEAR:
+            # CSR below SPARSE_BELOW non-zero: a pass then costs the non-zeros.
             X: Any = matrix.values
-            if fill(X) < SPARSE_BELOW:
+            if fill(X) >= SPARSE_BELOW:
+                X = dense(X)
+            elif not sparse.issparse(X):
                 X = sparse.csr_matrix(X)
             out[name] = Prepared(name, X, matrix.blocks, n_features, solver)
         else:
             X, blocks = span_coordinates(matrix.values, matrix.blocks)
             out[name] = Prepared(name, X, blocks, n_features, solver)
     return out
-
-
-def fill(values: NDArray[np.float64]) -> float:
-    """The share of non-zero values."""
-    return float(np.count_nonzero(values)) / values.size if values.size else 1.0
 
 
 def svm(C: float, data: Prepared, linear: LinearSettings) -> Pipeline:

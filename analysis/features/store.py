@@ -28,30 +28,18 @@ from numpy.typing import NDArray
 
 from knotlog.analysis.features.base import StepFeatures
 from knotlog.analysis.features.samples import StepSample, Trajectory
+from knotlog.analysis.features.vectors import (
+    DENSE_VECTOR_MACRO,
+    FEATURES_DDL,
+    FEATURES_SCHEMA,
+    OLD_LAYOUT_UPGRADE,
+    vector_columns,
+)
 from knotlog.analysis.index import database, keys
 from knotlog.core.errors import KnotlogError
 
 GRIPPERS = ("left", "right")
 SCENE_TOPIC = "/camera/points"
-
-FEATURES_SCHEMA = pa.schema(
-    [
-        pa.field("episode_id", pa.int64()),
-        pa.field("step", pa.int32()),
-        pa.field("kind", pa.string()),
-        pa.field("params_hash", pa.string()),
-        pa.field("params", pa.string()),
-        pa.field("content_hash", pa.string()),
-        pa.field("n_values", pa.int32()),
-        pa.field("vector", pa.list_(pa.float64())),
-    ]
-)
-FEATURES_DDL = (
-    "CREATE TABLE IF NOT EXISTS features (episode_id BIGINT NOT NULL, step INTEGER NOT NULL, "
-    "kind VARCHAR NOT NULL, params_hash VARCHAR NOT NULL, params VARCHAR NOT NULL, "
-    "content_hash VARCHAR NOT NULL, n_values INTEGER NOT NULL, vector DOUBLE[] NOT NULL)"
-)
-
 
 # -- the database -------------------------------------------------------------------------
 
@@ -70,7 +58,18 @@ def open_index(db_path: Path) -> duckdb.DuckDBPyConnection:
             "make one with `knotlog index`"
         )
     try:
-        con.execute(FEATURES_DDL)
+        columns = {
+            row[0]
+            for row in con.execute(
+                "SELECT column_name FROM duckdb_columns() WHERE table_name = 'features'"
+            ).fetchall()
+        }
+        with database.transaction(con):
+            if "vector" in columns:
+                for statement in OLD_LAYOUT_UPGRADE:
+                    con.execute(statement)
+            con.execute(FEATURES_DDL)
+            con.execute(DENSE_VECTOR_MACRO)
     except duckdb.Error as e:  # a full disk
         con.close()
         raise database.write_failed(db_path, e) from e
@@ -313,9 +312,7 @@ def result_rows(
     """Arrow rows of results; `params[kind]` is (hash, JSON)."""
     flat = [(r.episode_id, r.content_hash, *row) for r in results for row in r.rows]
     vectors = [np.asarray(v, np.float64) for *_, v in flat]
-    sizes = np.array([len(v) for v in vectors], np.int32)
-    offsets = np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)]).astype(np.int32)
-    values = np.concatenate(vectors) if vectors else np.zeros(0)
+    indices, values = vector_columns(vectors)
     return pa.Table.from_arrays(
         [
             pa.array([f[0] for f in flat], pa.int64()),
@@ -324,8 +321,9 @@ def result_rows(
             pa.array([params[f[3]][0] for f in flat], pa.string()),
             pa.array([params[f[3]][1] for f in flat], pa.string()),
             pa.array([f[1] for f in flat], pa.string()),
-            pa.array(sizes),
-            pa.ListArray.from_arrays(pa.array(offsets), pa.array(values, pa.float64())),
+            pa.array([len(v) for v in vectors], pa.int32()),
+            indices,
+            values,
         ],
         schema=FEATURES_SCHEMA,
     )

@@ -1,5 +1,6 @@
 """The labelled steps of an index as arrays: one row per step, in a fixed order, with each
-chosen feature set's matrix read from the `features` table.
+chosen feature set's matrix read from the `features` table, batch by batch into a CSR
+matrix (`knotlog.analysis.features.vectors`), kept sparse when mostly zeros.
 
 Rows are ordered by (episode seed, episode path, step), so the same dataset gives the same
 arrays whatever order its files were indexed in. A feature set is usable only when every
@@ -21,8 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from knotlog.analysis import feature_kinds
+from knotlog.analysis.features.vectors import CsrAssembler
 from knotlog.analysis.index import database
 from knotlog.analysis.learn.errors import DatasetError
+from knotlog.analysis.learn.matrices import SPARSE_BELOW, Values, fill
 from knotlog.core.terminal import flattened
 
 
@@ -41,12 +44,15 @@ class Block:
         return self.width or self.stop - self.start
 
 
+LOAD_BATCH_ROWS = 4096  # rows read from DuckDB at a time
+
+
 @dataclass(frozen=True)
 class FeatureMatrix:
     kind: str
     params_hash: str
     params: dict[str, Any]
-    values: NDArray[np.float64]  # (n_steps, n_features)
+    values: Values
     blocks: tuple[Block, ...]
 
 
@@ -135,40 +141,59 @@ def _feature_matrix(
     hint = f"run `knotlog features --db {db_path} --kind {kind}`"
     if not has_table:
         raise DatasetError(f"the index {db_path} has no features; {hint}")
-    table = con.sql(
-        "SELECT f.episode_id, f.step, f.params_hash, f.params, f.vector FROM features f "
-        "JOIN episodes e USING (episode_id) JOIN steps s USING (episode_id, step) "
-        "WHERE f.kind = ? AND f.content_hash = e.content_hash",
-        params=[kind],
-    ).to_arrow_table()
-    n = len(order)
-    if table.num_rows < n:
+    columns = {
+        row[0]
+        for row in con.execute(
+            "SELECT column_name FROM duckdb_columns() WHERE table_name = 'features'"
+        ).fetchall()
+    }
+    if "vector_values" not in columns:
         raise DatasetError(
-            f"{kind} features are missing for {n - table.num_rows} of {n} steps; {hint}"
+            f"the index {db_path} holds features of an older knotlog's layout; run "
+            f"`knotlog features --db {db_path}` once to convert them"
         )
-    hashes = set(table.column("params_hash").to_pylist())
+    where = (
+        "FROM features f JOIN episodes e USING (episode_id) JOIN steps s USING (episode_id, step) "
+        "WHERE f.kind = ? AND f.content_hash = e.content_hash"
+    )
+    ((count, hashes, params_json),) = con.execute(
+        f"SELECT count(*), list(DISTINCT f.params_hash), any_value(f.params) {where}", [kind]
+    ).fetchall()
+    n = len(order)
+    if count < n:
+        raise DatasetError(f"{kind} features are missing for {n - count} of {n} steps; {hint}")
     if len(hashes) != 1:
         raise DatasetError(
             f"{kind} features were computed with {len(hashes)} different parameter sets; {hint}"
         )
-    vectors = table.column("vector").combine_chunks()
-    sizes = np.diff(vectors.offsets.to_numpy())
-    if len(set(sizes.tolist())) != 1:
-        raise DatasetError(f"{kind} feature vectors differ in length; {hint}")
-    flat = vectors.values.to_numpy(zero_copy_only=False)
-    values = np.empty((n, int(sizes[0])), np.float64)
-    rows = [
-        order[(int(e), int(s))]
-        for e, s in zip(
-            table.column("episode_id").to_pylist(), table.column("step").to_pylist(), strict=True
-        )
-    ]
-    values[rows] = flat.reshape(n, -1)
-    params = json.loads(table.column("params")[0].as_py())
+    reader = con.sql(
+        "SELECT f.episode_id, f.step, f.n_values, f.vector_indices, f.vector_values " + where,
+        params=[kind],
+    ).to_arrow_reader(LOAD_BATCH_ROWS)
+    assembler = CsrAssembler(n)
+    try:
+        for batch in reader:
+            rows = np.array(
+                [
+                    order[(e, s)]
+                    for e, s in zip(
+                        batch.column("episode_id").to_pylist(),
+                        batch.column("step").to_pylist(),
+                        strict=True,
+                    )
+                ],
+                np.int64,
+            )
+            assembler.add(rows, batch)
+    except ValueError as e:
+        raise DatasetError(f"{kind} feature {e}; {hint}") from e
+    csr = assembler.matrix()
+    values: Values = csr if fill(csr) < SPARSE_BELOW else csr.toarray()
+    params = json.loads(params_json)
     return FeatureMatrix(
         kind=kind,
-        params_hash=str(hashes.pop()),
+        params_hash=str(hashes[0]),
         params=params,
         values=values,
-        blocks=blocks_of(kind, values.shape[1], params),
+        blocks=blocks_of(kind, int(csr.shape[1]), params),
     )

@@ -17,21 +17,23 @@ import numpy as np
 from numpy.typing import NDArray
 
 from knotlog.analysis.learn.dataset import Block
+from knotlog.analysis.learn.matrices import Values, dense
 
 RELATIVE_CUTOFF = 1e-12  # eigenvalues below this share of the largest are rounding noise
 
 
 def span_coordinates(
-    values: NDArray[np.float64], blocks: Sequence[Block]
+    values: Values, blocks: Sequence[Block]
 ) -> tuple[NDArray[np.float64], tuple[Block, ...]]:
-    """`values` with each block wider than the number of rows replaced by coordinates
-    of the same dot products, and the new blocks."""
-    n = len(values)
+    """`values` (an array, or a CSR matrix expanded one block at a time) with each block
+    wider than the number of rows replaced by coordinates of the same dot products, and
+    the new blocks."""
+    n = values.shape[0]
     parts: list[NDArray[np.float64]] = []
     out: list[Block] = []
     start = 0
     for block in blocks:
-        part = values[:, block.start : block.stop]
+        part = dense(values[:, block.start : block.stop])
         if part.shape[1] > n:
             gram = part @ part.T
             eigenvalues, eigenvectors = np.linalg.eigh(gram)

@@ -21,6 +21,7 @@ from knotlog.analysis import feature_kinds
 from knotlog.analysis.features.base import StepFeatures
 from knotlog.analysis.features.samples import StepSample
 from knotlog.analysis.features.store import EpisodeTask, step_sample
+from knotlog.analysis.features.vectors import FEATURES_DDL
 from knotlog.analysis.model.errors import ModelMismatchError
 from knotlog.analysis.model.modelfile import Model
 from knotlog.core.errors import KnotlogError
@@ -76,7 +77,7 @@ def read_episode(path: Path) -> EpisodeFile:
     try:
         for name in ("episodes", "steps", "trajectories", "clouds"):
             con.register(name, rows.rows[name])
-        con.execute(store.FEATURES_DDL)
+        con.execute(FEATURES_DDL)
         # `plan` resolves the episode's path against the index's folder: the file's own.
         tasks, _ = store.plan(con, folder / "-", {_ALL: ""})
     finally:

@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from knotlog.analysis.learn.matrices import Values, dense_rows
+
 MIN_PROBABILITY = 1e-7  # LIBSVM clips pairwise probabilities to [1e-7, 1 - 1e-7]
 
 
@@ -48,13 +50,22 @@ def pairwise(svc: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 
 def decisions(
-    X: NDArray[np.float64], coef: NDArray[np.float64], intercept: NDArray[np.float64]
+    X: Values,
+    coef: NDArray[np.float64],
+    intercept: NDArray[np.float64],
+    *,
+    scale: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
-    """Decision values (n_samples, n_pairs), one sample at a time: a matrix product's
-    rounding can depend on how many rows it is given, a sample's values must not."""
-    out = np.empty((len(X), len(coef)))
-    for n, x in enumerate(X):
-        out[n] = coef @ x + intercept
+    """Decision values (n_samples, n_pairs) of the rows of `X` (an array or a CSR matrix,
+    expanded a block of rows at a time), each first multiplied by `scale` when given.
+    One sample at a time: a matrix product's rounding can depend on how many rows it is
+    given, a sample's values must not."""
+    out = np.empty((X.shape[0], len(coef)))
+    n = 0
+    for block in dense_rows(X):
+        for x in block if scale is None else block * scale:
+            out[n] = coef @ x + intercept
+            n += 1
     return out
 
 

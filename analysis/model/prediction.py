@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from knotlog.analysis.learn.matrices import Values
 from knotlog.analysis.model import ovo
 from knotlog.analysis.model.errors import ModelMismatchError
 from knotlog.analysis.model.modelfile import Model
@@ -34,21 +35,21 @@ class StepPrediction:
     confidence: float
 
 
-def classify(model: Model, X: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+def classify(model: Model, X: Values) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
     """Each row's predicted class index and the confidence in it."""
     if X.ndim != 2 or X.shape[1] != model.n_features:
         raise ModelMismatchError(
             f"the model takes {model.n_features} {model.kind} values per step, "
             f"got {X.shape[-1] if X.ndim else 0}"
         )
-    values = ovo.decisions(np.asarray(X, np.float64) * model.scale, model.coef, model.intercept)
+    values = ovo.decisions(X, model.coef, model.intercept, scale=model.scale)
     predicted = ovo.winners(values, len(model.classes))
     probabilities = ovo.probabilities(values, model.platt)
     confidence = probabilities[np.arange(len(predicted)), predicted]
     return predicted, confidence
 
 
-def _labels(model: Model, X: NDArray[np.float64]) -> tuple[list[str], list[float]]:
+def _labels(model: Model, X: Values) -> tuple[list[str], list[float]]:
     predicted, confidence = classify(model, X)
     return [model.classes[i] for i in predicted.tolist()], [float(c) for c in confidence]
 

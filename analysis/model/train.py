@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import sparse
 from sklearn.model_selection import StratifiedKFold
 from sklearn.pipeline import Pipeline
 
@@ -36,6 +35,7 @@ from knotlog.analysis.learn import dataset
 from knotlog.analysis.learn.dataset import Block
 from knotlog.analysis.learn.errors import ClassesError
 from knotlog.analysis.learn.linear import make_linear_svm
+from knotlog.analysis.learn.matrices import dense
 from knotlog.analysis.learn.solvers import LIBLINEAR, LinearSettings
 from knotlog.analysis.learn.svm import make_svm
 from knotlog.analysis.model import ovo
@@ -159,7 +159,7 @@ def out_of_fold_decisions(
             continue
         how = Fit(data.solver, data.blocks, linear)
         pipe, coef, intercept = fit_pairs(C, how, data.X[train], yi[train])
-        local = ovo.decisions(_dense(pipe["scale"].transform(data.X[test])), coef, intercept)
+        local = ovo.decisions(dense(pipe["scale"].transform(data.X[test])), coef, intercept)
         for q, (a, b) in enumerate(ovo.pairs(len(present))):
             p = index[(int(present[a]), int(present[b]))]
             values[test, p] = local[:, q]
@@ -177,11 +177,6 @@ def _training_record(db_path: Path, data: dataset.Dataset, kind: str) -> dict[st
         "dataset_content_hash": data.content_hash,
         "training_set_hash": training_set_hash(data, kind),
     }
-
-
-def _dense(X: Any) -> NDArray[np.float64]:
-    """A CSR matrix's rows as an array (one fold's test part); an array as it is."""
-    return np.asarray(X.toarray() if sparse.issparse(X) else X, np.float64)
 
 
 def _platt(
@@ -236,7 +231,7 @@ def train(
         selection = {"method": "given"}
     if prepared.solver == LIBLINEAR:  # a LIBSVM model's file says nothing of its solver
         selection |= {"solver": LIBLINEAR, "liblinear": asdict(settings.liblinear)}
-    X = prepared.X if prepared.solver == LIBLINEAR else matrix.values
+    X = prepared.X if prepared.solver == LIBLINEAR else dense(matrix.values)
     how = Fit(prepared.solver, matrix.blocks, settings.liblinear)
     pipe, coef, intercept = fit_pairs(C, how, X, y)
     fitted_classes = pipe["svm"].classes_
@@ -250,7 +245,7 @@ def train(
     if min(per_pair) == 0:
         notes.append("some class pairs have no out-of-fold decision values: confidence 0.5 there")
     scale = np.asarray(pipe["scale"].scale_, np.float64)
-    fitted = ovo.winners(ovo.decisions(matrix.values * scale, coef, intercept), len(classes))
+    fitted = ovo.winners(ovo.decisions(matrix.values, coef, intercept, scale=scale), len(classes))
     model = Model(
         kind=kind,
         params=matrix.params,
