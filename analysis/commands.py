@@ -24,7 +24,7 @@ from knotlog.analysis.evaluate.settings import (
 )
 from knotlog.analysis.learn import solvers
 from knotlog.core.cli import PROG, Command, int_in, positive_int, warn
-from knotlog.core.cluster import add_ray_argument
+from knotlog.core.cluster import add_ray_argument, add_workers_argument
 from knotlog.core.progress import add_progress_argument
 from knotlog.core.terminal import one_line
 
@@ -172,13 +172,7 @@ def add_features_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KIND.NAME=VALUE",
         help="a transformer parameter, VALUE as JSON (e.g. tsc.T=5, tsc.pooling=max); repeatable",
     )
-    parser.add_argument(
-        "--workers",
-        type=positive_int,
-        metavar="K",
-        help="processes computing features, one episode at a time each (default: 1); with "
-        "--ray and no ADDRESS, the CPUs of the local Ray instance (default: all)",
-    )
+    add_workers_argument(parser, what="processes computing features, one episode at a time each")
     add_ray_argument(parser, work="the features of batches of steps")
     add_progress_argument(parser)
 
@@ -233,13 +227,10 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="P",
         help=f"label shuffles of the permutation control, 1 to {MAX_PERMUTATIONS} (default: 2)",
     )
-    parser.add_argument(
-        "--workers",
-        type=int_in(1, MAX_WORKERS),
-        default=1,
-        metavar="K",
-        help=f"processes fitting folds, 1 to {MAX_WORKERS}; results do not depend on it "
-        "(default: 1)",
+    add_workers_argument(
+        parser,
+        what=f"processes fitting folds, 1 to {MAX_WORKERS}; results do not depend on it",
+        kind=int_in(1, MAX_WORKERS),
     )
     add_solver_argument(parser, table_1=True)
     add_ray_argument(parser, work="the folds' fits (each with its grid search)")

@@ -14,13 +14,13 @@ import logging
 import socket
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
 
-from knotlog.core.cli import warn
+from knotlog.core.cli import positive_int, warn
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import one_line
 
@@ -31,10 +31,30 @@ WATCH_PERIOD_S = 1.0
 CONNECT_TIMEOUT_S = 5.0  # for the TCP connection tried before ray.init
 
 
-def add_ray_argument(parser: argparse._ActionsContainer, *, work: str) -> None:
-    """`--ray [ADDRESS]`: run `work` as Ray tasks (None when absent, LOCAL with no address).
+# `--workers K` always counts this machine's processes; beside `--ray`, so:
+RULE = (
+    f"--workers K beside --ray: with no ADDRESS (or '{LOCAL}'), K CPUs for the Ray instance "
+    "started for the run (default: this machine's); with an ADDRESS, refused (the "
+    "cluster's CPUs decide)"
+)
 
-    `parser` may be a mutually exclusive group (`--workers K | --ray [ADDRESS]`)."""
+
+def add_workers_argument(
+    parser: argparse._ActionsContainer,
+    *,
+    what: str,
+    kind: Callable[[str], int] = positive_int,
+) -> None:
+    """`--workers K` of a command that also takes `--ray`: `what` K local processes do
+    (`kind` parses K); None when absent, so that the command can tell 1 from nothing
+    beside `--ray` (`local_cpus`). The help ends with the rule, the same in every command."""
+    parser.add_argument(
+        "--workers", type=kind, default=None, metavar="K", help=f"{what} (default: 1); {RULE}"
+    )
+
+
+def add_ray_argument(parser: argparse._ActionsContainer, *, work: str) -> None:
+    """`--ray [ADDRESS]`: run `work` as Ray tasks (None when absent, LOCAL with no address)."""
     parser.add_argument(
         "--ray",
         nargs="?",
@@ -44,8 +64,27 @@ def add_ray_argument(parser: argparse._ActionsContainer, *, work: str) -> None:
         help=f"run {work} as Ray tasks on the cluster at ADDRESS, as ray.init takes it "
         f"(auto, HOST:PORT, ray://HOST:10001); with no ADDRESS or '{LOCAL}', on a Ray "
         f"instance started on this machine for the run (Ray is the extra {INSTALL_HINT}); "
-        "results are the same as with local workers",
+        f"results are the same as with local workers; {RULE}",
     )
+
+
+def local_cpus(address: str, *, workers: int | None) -> int | None:
+    """The CPUs of the Ray instance `--ray ADDRESS` starts beside `--workers K` (`workers`,
+    None when not given: this machine's); None for a cluster, whose CPUs decide.
+
+    Raises
+    ------
+    KnotlogError
+        `--workers` was given with a cluster's address: it would size nothing.
+    """
+    if address == LOCAL:
+        return workers
+    if workers is not None:
+        raise KnotlogError(
+            f"--workers with --ray {address}: the cluster's CPUs decide how many tasks run; "
+            "--workers sizes only a Ray instance started for the run (--ray without ADDRESS)"
+        )
+    return None
 
 
 def import_ray() -> ModuleType:
@@ -70,22 +109,24 @@ class RaySession:
 
 
 @contextmanager
-def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RaySession]:
-    """Connect to the cluster at `address` (or start a local instance of `local_cpus`),
-    check that its workers import the same knotlog, and disconnect at the end.
+def ray_session(address: str, *, workers: int | None = None) -> Iterator[RaySession]:
+    """Connect to the cluster at `address` (or start a local instance of `workers` CPUs,
+    the value of `--workers`: `local_cpus`), check that its workers import the same
+    knotlog, and disconnect at the end.
 
     Raises
     ------
     KnotlogError
-        Ray is not installed, the cluster cannot be reached, or its workers run another
-        knotlog (or none).
+        `workers` with a cluster's address (before anything else), Ray is not installed,
+        the cluster cannot be reached, or its workers run another knotlog (or none).
     """
+    cpus = local_cpus(address, workers=workers)
     ray = import_ray()
     options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False}
     if address == LOCAL:
         # "local": a new instance even where `ray start` ran or RAY_ADDRESS is set (with
         # no address, ray.init would join that cluster instead).
-        options |= {"address": "local", "num_cpus": local_cpus, "include_dashboard": False}
+        options |= {"address": "local", "num_cpus": cpus, "include_dashboard": False}
     else:
         options["address"] = address
     where = "a local Ray instance" if address == LOCAL else f"the Ray cluster at {address}"
@@ -97,10 +138,10 @@ def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RayS
     with _quiet_error_channel():
         try:
             _check_workers(ray, where)
-            cpus = int(ray.cluster_resources().get("CPU", 0))
-            if cpus < 1:
+            total = int(ray.cluster_resources().get("CPU", 0))
+            if total < 1:
                 raise KnotlogError(f"--ray: {where} has no CPUs to run tasks on")
-            yield RaySession(ray, address, cpus)
+            yield RaySession(ray, address, total)
         finally:
             ray.shutdown()
 

@@ -12,8 +12,8 @@ import sys
 from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING
 
-from knotlog.core.cli import Command, positive_int
-from knotlog.core.cluster import add_ray_argument
+from knotlog.core.cli import Command
+from knotlog.core.cluster import add_ray_argument, add_workers_argument
 from knotlog.core.progress import add_progress_argument
 from knotlog.core.text_table import aligned
 from knotlog.recorder.episode_options import (
@@ -127,15 +127,8 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"folder of the episode files (default: {DEFAULT_OUT})",
     )
     add_episode_arguments(parser)
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument(
-        "--workers",
-        type=positive_int,
-        default=1,
-        metavar="K",
-        help="worker processes, each recording whole episodes (default: 1)",
-    )
-    add_ray_argument(where, work="the episodes, one task each, files written here")
+    add_workers_argument(parser, what="worker processes, each recording whole episodes")
+    add_ray_argument(parser, work="the episodes, one task each, files written here")
     parser.add_argument(
         "--images", action="store_true", help="also log the camera's colour and depth images"
     )

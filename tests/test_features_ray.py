@@ -6,7 +6,6 @@ from the index); a failed task and a cluster out of reach are one line."""
 
 from __future__ import annotations
 
-import shutil
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
@@ -134,14 +133,3 @@ def test_a_cluster_out_of_reach_is_one_line_and_leaves_the_index_as_it_was(
         "knotlog: --ray: cannot connect to the Ray cluster at 127.0.0.1:6390: Connection refused\n"
     )
     assert db.read_bytes() == before
-
-
-def test_workers_with_a_cluster_address_is_one_line(reference: Path, tmp_path: Path) -> None:
-    shutil.copyfile(reference, tmp_path / "index.duckdb")
-    db = tmp_path / "index.duckdb"
-    done = run_knotlog("features", "--db", str(db), "--ray", "auto", "--workers", "2")
-    assert done.returncode == 1 and done.stdout == ""
-    assert done.stderr == (
-        "knotlog: --workers: it sizes a local Ray instance (--ray without ADDRESS); the "
-        "cluster at auto computes on its own CPUs\n"
-    )

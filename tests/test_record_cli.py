@@ -185,7 +185,6 @@ def test_ctrl_c_stops_cleanly_keeping_complete_files_only(
         (["--steps", "3", "--episodes", "2"], "--episodes"),
         (["--noise", "2"], "2"),
         (["--bogus"], "--bogus"),
-        (["--workers", "2", "--ray"], "--workers"),
     ],
 )
 def test_an_invalid_record_argument_exits_2_with_one_line_naming_it(

@@ -1,7 +1,8 @@
 """`knotlog record --ray` on real Ray clusters of this machine (each in a loopback-only
 network namespace, tests/ray_support.py): the files are byte for byte those of
 `--workers 1`, also when a node dies mid-recording; an address where no cluster listens
-is one line; with no address, a local Ray instance resumes a recording."""
+is one line; with no address, a local Ray instance (of `--workers` CPUs) resumes a
+recording and records the same files."""
 
 from __future__ import annotations
 
@@ -158,6 +159,19 @@ def test_a_local_ray_instance_resumes_a_steps_recording_to_its_prefix(
     assert done.returncode == 0, done.stderr
     assert "steps         4" in done.stdout and "episodes      4" in done.stdout
     assert_same_files(out, recorded_by_one_worker, 4)
+
+
+def test_workers_size_the_local_ray_instance_that_records_the_same_files(
+    recorded_by_one_worker: Path, tmp_path: Path
+) -> None:
+    """`--ray --workers 1`: a local instance of one CPU, one episode in flight at a time."""
+    out = tmp_path / "logs"
+    two = ("--episodes", "2", *SIX_EPISODES[2:])
+    with LoopbackNamespace() as namespace:
+        done = namespace.knotlog("record", "--ray", "--workers", "1", "--out", str(out), *two)
+    assert done.returncode == 0, done.stderr
+    assert "episodes      2" in done.stdout
+    assert_same_files(out, recorded_by_one_worker, 2)
 
 
 def default_sigint() -> None:

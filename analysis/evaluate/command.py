@@ -12,6 +12,7 @@ from knotlog.analysis.evaluate import report, table
 from knotlog.analysis.evaluate.evaluation import evaluate
 from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn import dataset
+from knotlog.core import cluster
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -19,20 +20,20 @@ def run_evaluate(args: argparse.Namespace) -> int:
         feature_sets=tuple(args.features),
         protocol=args.protocol,
         seed=args.seed,
-        workers=args.workers,
+        workers=args.workers or 1,
         outer_repeats=args.repeats,
         permutations=args.permutations,
         solver=args.solver,
     )
     db_path: Path = args.db
+    if args.ray is not None:  # `--workers` beside `--ray ADDRESS`: refused before loading
+        cluster.local_cpus(args.ray, workers=args.workers)
     started = time.perf_counter()
     data = dataset.load(db_path, settings.feature_sets)
     if args.ray is None:
         result = evaluate(data, settings, progress=args.progress)
     else:
-        from knotlog.core.cluster import ray_session
-
-        with ray_session(args.ray) as session:
+        with cluster.ray_session(args.ray, workers=args.workers) as session:
             result = evaluate(data, settings, progress=args.progress, ray=session)
     out_dir: Path = args.out or db_path.parent / "report"
     md_path, json_path = report.write(result, out_dir)

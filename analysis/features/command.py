@@ -84,11 +84,6 @@ def _ray_session(args: argparse.Namespace, stack: ExitStack) -> RayRun | None:
         return None
     from knotlog.analysis.features.on_ray import RayRun
 
-    if args.ray != cluster.LOCAL and args.workers is not None:
-        raise KnotlogError(
-            "--workers: it sizes a local Ray instance (--ray without ADDRESS); the cluster "
-            f"at {args.ray} computes on its own CPUs"
-        )
     start = time.perf_counter()
-    session = stack.enter_context(cluster.ray_session(args.ray, local_cpus=args.workers))
+    session = stack.enter_context(cluster.ray_session(args.ray, workers=args.workers))
     return RayRun(session, time.perf_counter() - start)

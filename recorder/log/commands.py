@@ -61,7 +61,7 @@ def record(args: argparse.Namespace) -> int:
     from knotlog.core.cluster import ray_session
 
     dataset.refuse(out, resume=args.resume, overwrite=args.overwrite)  # before Ray starts
-    with ray_session(args.ray) as session:
+    with ray_session(args.ray, workers=args.workers) as session:
         return _record(args, config, session=session)
 
 
@@ -78,7 +78,8 @@ def _expected_metadata(config: RecordConfig, session: RaySession | None) -> dict
 
 
 def _pool(config: RecordConfig, *, workers: int, session: RaySession | None) -> EpisodePool:
-    """`workers` local processes, or Ray tasks when `--ray` gave a session."""
+    """`workers` local processes, or Ray tasks when `--ray` gave a session (as many in
+    flight as its CPUs: a local instance's are `--workers`)."""
     if session is None:
         from knotlog.recorder.log.workers import Pool
 
@@ -127,7 +128,7 @@ def _record(args: argparse.Namespace, config: RecordConfig, *, session: RaySessi
 
     try:
         with progress:
-            pool = _pool(config, workers=args.workers, session=session)
+            pool = _pool(config, workers=args.workers or 1, session=session)
             last = record_scheduled(schedule, pool, on_step=on_step, on_done=on_done)
     finally:
         dataset.remove_partials(out)  # an interrupted episode; complete files stay
