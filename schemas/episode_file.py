@@ -14,13 +14,11 @@ file cut short gives those of its complete chunks.
 
 from __future__ import annotations
 
-import functools
 import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
 
 from google.protobuf.message import DecodeError
 
@@ -40,11 +38,6 @@ class EpisodeFileError(KnotlogError):
     def __init__(self, path: Path | str, why: str, *, kind: str) -> None:
         self.path, self.why, self.kind = Path(path), why, kind
         super().__init__(f"{path}: {why}")
-
-    def __reduce__(self) -> tuple[Any, tuple[Path, str]]:
-        # Raised in a worker process or a Ray task, it is pickled back to the parent;
-        # Exception's own reduce would call __init__ with the message alone.
-        return functools.partial(EpisodeFileError, kind=self.kind), (self.path, self.why)
 
 
 @dataclass(frozen=True)
