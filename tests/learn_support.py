@@ -20,10 +20,17 @@ CLASSES = ("failure", "make_loop", "open_loop", "straighten")
 
 
 def synthetic_index(
-    db: Path, kind: str, classes: tuple[str, ...] = CLASSES, n_steps: int = 72, seed: int = 0
+    db: Path,
+    kind: str,
+    classes: tuple[str, ...] = CLASSES,
+    n_steps: int = 72,
+    seed: int = 0,
+    *,
+    noise: float = 1.5,
 ) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
     """An index holding only what training reads (episodes, steps, features of `kind`
-    with the transformer's default parameters): noisy class clusters. (X, y) back."""
+    with the transformer's default parameters): class clusters of `noise` (as
+    `add_features`). (X, y) back."""
     rng = np.random.default_rng(seed)
     y = np.array([classes[i % len(classes)] for i in rng.permutation(n_steps)])
     con = duckdb.connect(str(db))
@@ -41,7 +48,7 @@ def synthetic_index(
     _insert(con, tables.EPISODES, episodes)
     _insert(con, tables.STEPS, steps)
     con.close()
-    return add_features(db, kind, y, classes, seed=seed), y
+    return add_features(db, kind, y, classes, seed=seed, noise=noise), y
 
 
 PER_EPISODE = 4

@@ -8,11 +8,12 @@ it compares, on the same labelled subsets, the SVM on the labelled steps alone,
 self-training around the same SVM (each round adopts the unlabelled steps it is surest
 of, by vote margin, with its predicted labels), and label spreading over a
 k-nearest-neighbour graph of the scaled features.
+
+Each point of a split (a share) is one fit of the `Runner`: here, or a Ray task.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,7 @@ from sklearn.model_selection import StratifiedShuffleSplit
 from sklearn.preprocessing import LabelEncoder
 from sklearn.semi_supervised import LabelSpreading, SelfTrainingClassifier
 
-from knotlog.analysis.evaluate.fits import Advance, Split
+from knotlog.analysis.evaluate.fits import Runner, Split
 from knotlog.analysis.evaluate.nested import grid_search
 from knotlog.analysis.evaluate.prepared import Prepared, strata, svm
 from knotlog.analysis.evaluate.settings import EvaluationSettings
@@ -70,27 +71,49 @@ def n_fits(settings: EvaluationSettings, n_sets: int) -> int:
 
 
 def learning_curve(
-    data: Prepared, y: NDArray[np.str_], settings: EvaluationSettings, bar: Advance
+    data: Prepared, y: NDArray[np.str_], settings: EvaluationSettings, run: Runner
 ) -> Curve:
-    parts = splits(y, settings, settings.curve_splits)
-    by_share: list[list[float]] = [[] for _ in settings.curve_train_shares]
-    sizes = [0.0] * len(settings.curve_train_shares)
-    for s, (train, test) in enumerate(parts):
-        for k, share in enumerate(settings.curve_train_shares):
-            chosen = train[_subset(y[train], share, settings.seed * 1000 + s)]
-            sizes[k] = float(len(chosen))
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message=".*least populated class.*")
-                model = grid_search(data, settings, y[chosen]).fit(data.X[chosen], y[chosen])
-            by_share[k].append(float(np.mean(model.predict(data.X[test]) != y[test])))
-            bar.advance()
+    shares = settings.curve_train_shares
+    points = [  # (training steps, test steps) per split and share, split by split
+        (train[_subset(y[train], share, settings.seed * 1000 + s)], test)
+        for s, (train, test) in enumerate(splits(y, settings, settings.curve_splits))
+        for share in shares
+    ]
+    errors = run.map(_learning_point, (data, y, settings), points)
+    by_share = [errors[k :: len(shares)] for k in range(len(shares))]
     return Curve(
         data.name,
         "supervised",
-        sizes,
+        [float(len(chosen)) for chosen, _ in points[-len(shares) :]],  # the last split's
         [float(np.mean(e)) for e in by_share],
         [float(np.std(e)) for e in by_share],
     )
+
+
+def _learning_point(
+    data: Prepared,
+    y: NDArray[np.str_],
+    settings: EvaluationSettings,
+    chosen: NDArray[np.intp],
+    test: NDArray[np.intp],
+) -> float:
+    """The nested pipeline trained on the steps `chosen`: its error on `test`."""
+    model = grid_search(data, settings, y[chosen]).fit(data.X[chosen], y[chosen])
+    return float(np.mean(model.predict(data.X[test]) != y[test]))
+
+
+METHODS = ("supervised", "self_training", "label_spreading")
+
+
+@dataclass(frozen=True)
+class SemiData:
+    """What every point of the semi-supervised curve shares: the data, the labels as
+    codes, the fixed C."""
+
+    data: Prepared
+    codes: NDArray[np.int64]
+    C: float
+    settings: EvaluationSettings
 
 
 def semi_supervised(
@@ -98,46 +121,56 @@ def semi_supervised(
     y: NDArray[np.str_],
     C: float,
     settings: EvaluationSettings,
-    bar: Advance,
+    run: Runner,
 ) -> list[Curve]:
-    encoder = LabelEncoder().fit(y)
-    codes = encoder.transform(y).astype(np.int64)
-    methods = ("supervised", "self_training", "label_spreading")
-    errors: dict[str, list[list[float]]] = {
-        m: [[] for _ in settings.labelled_shares] for m in methods
-    }
-    for s, (train, test) in enumerate(splits(y, settings, settings.semi_splits)):
-        for k, share in enumerate(settings.labelled_shares):
-            labelled = _subset(y[train], share, settings.seed * 1000 + s)
-            partial = np.full(len(train), UNLABELLED, np.int64)
-            partial[labelled] = codes[train][labelled]
-            X_train, X_test = data.X[train], data.X[test]
-            model = svm(C, data, settings.liblinear)
-            supervised = VoteScoredSVM(model).fit(X_train[labelled], codes[train][labelled])
-            errors["supervised"][k].append(_error(supervised, X_test, codes[test]))
-            self_training = SelfTrainingClassifier(
-                VoteScoredSVM(model),
-                criterion="k_best",
-                k_best=max(1, round(settings.self_training_share * len(train))),
-                max_iter=settings.self_training_rounds,
-            ).fit(X_train, partial)
-            scaler = block_scaler(data.blocks).fit(X_train)
-            spreading = LabelSpreading(kernel="knn", n_neighbors=settings.spreading_neighbours).fit(
-                scaler.transform(X_train), partial
-            )
-            errors["self_training"][k].append(_error(self_training, X_test, codes[test]))
-            errors["label_spreading"][k].append(
-                _error(spreading, scaler.transform(X_test), codes[test])
-            )
-            bar.advance()
-    shares = [float(s) for s in settings.labelled_shares]
-    return [
-        Curve(
-            data.name,
-            m,
-            shares,
-            [float(np.mean(e)) for e in errors[m]],
-            [float(np.std(e)) for e in errors[m]],
-        )
-        for m in methods
+    codes = LabelEncoder().fit(y).transform(y).astype(np.int64)
+    shares = settings.labelled_shares
+    points = [  # (training part, test part, its labelled steps) per split and share
+        (train, test, _subset(y[train], share, settings.seed * 1000 + s))
+        for s, (train, test) in enumerate(splits(y, settings, settings.semi_splits))
+        for share in shares
     ]
+    errors = run.map(_semi_point, (SemiData(data, codes, C, settings),), points)
+    curves = []
+    for m, method in enumerate(METHODS):
+        by_share = [[e[m] for e in errors[k :: len(shares)]] for k in range(len(shares))]
+        curves.append(
+            Curve(
+                data.name,
+                method,
+                [float(share) for share in shares],
+                [float(np.mean(e)) for e in by_share],
+                [float(np.std(e)) for e in by_share],
+            )
+        )
+    return curves
+
+
+def _semi_point(
+    shared: SemiData,
+    train: NDArray[np.intp],
+    test: NDArray[np.intp],
+    labelled: NDArray[np.intp],
+) -> tuple[float, float, float]:
+    """The test errors of `METHODS` with only the `labelled` positions of `train` labelled."""
+    data, codes, settings = shared.data, shared.codes, shared.settings
+    partial = np.full(len(train), UNLABELLED, np.int64)
+    partial[labelled] = codes[train][labelled]
+    X_train, X_test = data.X[train], data.X[test]
+    model = svm(shared.C, data, settings.liblinear)
+    supervised = VoteScoredSVM(model).fit(X_train[labelled], codes[train][labelled])
+    self_training = SelfTrainingClassifier(
+        VoteScoredSVM(model),
+        criterion="k_best",
+        k_best=max(1, round(settings.self_training_share * len(train))),
+        max_iter=settings.self_training_rounds,
+    ).fit(X_train, partial)
+    scaler = block_scaler(data.blocks).fit(X_train)
+    spreading = LabelSpreading(kernel="knn", n_neighbors=settings.spreading_neighbours).fit(
+        scaler.transform(X_train), partial
+    )
+    return (
+        _error(supervised, X_test, codes[test]),
+        _error(self_training, X_test, codes[test]),
+        _error(spreading, scaler.transform(X_test), codes[test]),
+    )

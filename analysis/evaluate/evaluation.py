@@ -127,12 +127,12 @@ def evaluate(
             result.permutation = controls.run(sets, y, settings, run)
             lap("permutation")
             for name in curve_sets(settings):
-                result.learning.append(curves.learning_curve(sets[name], y, settings, bar))
+                result.learning.append(curves.learning_curve(sets[name], y, settings, run))
             lap("learning")
             for name in curve_sets(settings):
                 C = _most_chosen(result.nested[name].chosen_C, settings.fallback_C)
                 result.semi_C[name] = C
-                result.semi_supervised += curves.semi_supervised(sets[name], y, C, settings, bar)
+                result.semi_supervised += curves.semi_supervised(sets[name], y, C, settings, run)
             lap("semi")
     return result
 

@@ -1,14 +1,15 @@
-"""Cross-validation in chunks of splits, so a progress bar can follow it. Every fold is
-independent of the others, so the chunking, the number of workers and Ray (each fold a
-task, `knotlog.analysis.evaluate.ray_folds`) change nothing."""
+"""Cross-validation in chunks of splits, so a progress bar can follow it, and the other
+fits of an evaluation (the curves' points) one by one. Every fit is independent of the
+others, so the chunking, the number of workers and Ray (each fit a task,
+`knotlog.analysis.evaluate.ray_folds`) change nothing."""
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +28,7 @@ QUIET = (  # what scikit-learn says on every fold of a dataset with rare classes
     ".*Liblinear failed to converge.*",  # a pair stopped by max_iter: the method says so
 )
 CHUNK = 4  # splits per cross_validate call: how often the bar moves
+R = TypeVar("R")
 
 
 class Advance(Protocol):
@@ -44,6 +46,21 @@ class Runner:
 
     def advance(self, n: int = 1) -> None:
         self.bar.advance(n)
+
+    def map(
+        self, fn: Callable[..., R], shared: Sequence[Any], inputs: Sequence[Sequence[Any]]
+    ) -> list[R]:
+        """`fn(*shared, *each)` for each of `inputs`, in their order, one fit each on the
+        bar: here one after another, or as Ray tasks (`ray_folds.run_tasks`)."""
+        if self.ray is not None:
+            from knotlog.analysis.evaluate import ray_folds
+
+            return ray_folds.run_tasks(fn, shared, inputs, session=self.ray, bar=self.bar)
+        results = []
+        for each in inputs:
+            results.append(fn(*shared, *each))
+            self.advance()
+        return results
 
 
 def cross_folds(

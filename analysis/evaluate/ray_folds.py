@@ -1,18 +1,22 @@
-"""Cross-validation folds as Ray tasks (`knotlog evaluate --ray`): one task per split,
-each fitting a clone of the estimator (a grid search fits its whole grid inside its
-fold's task) on the split's training part and scoring it on the test part, exactly as
-scikit-learn's `cross_validate` does in `knotlog.analysis.evaluate.fits`: the same
-clone, the same rows, the same `accuracy` scorer, so the same numbers to the last digit.
+"""An evaluation's fits as Ray tasks (`knotlog evaluate --ray`): `run_tasks` runs one
+function over many inputs, one task each, and gives the results back in input order
+whatever order the tasks finish in; the cross-validation folds and the curves' points
+(`knotlog.analysis.evaluate.curves`) go through it.
 
-The data goes to the object store once per call and every task reads it from there; the
-tasks are collected in split order whatever order they finish in. A task whose worker or
-node dies runs again (`TASK_RETRIES`); the session's watch names a lost node in one line.
+A fold's task fits a clone of the estimator (a grid search fits its whole grid inside its
+fold's task) on the split's training part and scores it on the test part, exactly as
+scikit-learn's `cross_validate` does in `knotlog.analysis.evaluate.fits`: the same clone,
+the same rows, the same `accuracy` scorer, so the same numbers to the last digit.
+
+What the tasks share (the data) goes to the object store once per call and every task
+reads it from there. A task whose worker or node dies runs again (`TASK_RETRIES`); the
+session's watch names a lost node in one line.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
-from typing import Any
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, TypeVar
 
 from numpy.typing import NDArray
 from sklearn.base import clone
@@ -21,39 +25,31 @@ from sklearn.metrics import get_scorer
 from knotlog.analysis.evaluate.fits import Advance, Split, quiet
 from knotlog.core.cluster import TASK_RETRIES, WATCH_PERIOD_S, RaySession, task_error
 
+R = TypeVar("R")
 
-def fit_fold(
-    estimator: Any,
-    X: Any,
-    y: NDArray[Any],
-    split: Split,
-    keep: bool,
-) -> tuple[float, Any]:
-    """One split: the test part's accuracy, and the fitted estimator when `keep`."""
-    train, test = split
+
+def _quietly(fn: Callable[..., R], *args: Any) -> R:
+    """A task: `fn(*args)` silenced as the driver's fits are (`quiet`)."""
     with quiet():
-        fitted = clone(estimator).fit(X[train], y[train])
-        score = float(get_scorer("accuracy")(fitted, X[test], y[test]))
-    return score, fitted if keep else None
+        return fn(*args)
 
 
-def cross_folds(
-    estimator: Any,
-    X: Any,
-    y: NDArray[Any],
-    splits: Sequence[Split],
+def run_tasks(
+    fn: Callable[..., R],
+    shared: Sequence[Any],
+    inputs: Sequence[Sequence[Any]],
     *,
     session: RaySession,
     bar: Advance,
-    estimators: bool,
-) -> Iterator[dict[str, Any]]:
-    """`knotlog.analysis.evaluate.fits.cross_folds`'s rows, each split fitted by a task."""
+) -> list[R]:
+    """`fn(*shared, *each)` for each of `inputs`, one Ray task each (`fn` a module-level
+    function), in `inputs`' order; `bar` advances by one per task done."""
     ray = session.ray
-    task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(fit_fold)
-    X_ref, y_ref = ray.put(X), ray.put(y)
-    pending = [task.remote(estimator, X_ref, y_ref, split, estimators) for split in splits]
+    task = ray.remote(num_cpus=1, max_retries=TASK_RETRIES)(_quietly)
+    refs = [ray.put(value) for value in shared]
+    pending = [task.remote(fn, *refs, *each) for each in inputs]
     position = {ref: i for i, ref in enumerate(pending)}
-    results: list[tuple[float, Any] | None] = [None] * len(pending)
+    results: list[Any] = [None] * len(pending)
     waiting = list(pending)
     try:
         while waiting:
@@ -68,9 +64,37 @@ def cross_folds(
     finally:
         for ref in waiting:
             ray.cancel(ref)
-    for (_, test), result in zip(splits, results, strict=True):
-        assert result is not None
-        score, fitted = result
+    return results
+
+
+def fit_fold(
+    estimator: Any,
+    X: Any,
+    y: NDArray[Any],
+    keep: bool,
+    split: Split,
+) -> tuple[float, Any]:
+    """One split: the test part's accuracy, and the fitted estimator when `keep`."""
+    train, test = split
+    fitted = clone(estimator).fit(X[train], y[train])
+    score = float(get_scorer("accuracy")(fitted, X[test], y[test]))
+    return score, fitted if keep else None
+
+
+def cross_folds(
+    estimator: Any,
+    X: Any,
+    y: NDArray[Any],
+    splits: Sequence[Split],
+    *,
+    session: RaySession,
+    bar: Advance,
+    estimators: bool,
+) -> Iterator[dict[str, Any]]:
+    """`knotlog.analysis.evaluate.fits.cross_folds`'s rows, each split fitted by a task."""
+    shared = (estimator, X, y, estimators)
+    results = run_tasks(fit_fold, shared, [(s,) for s in splits], session=session, bar=bar)
+    for (_, test), (score, fitted) in zip(splits, results, strict=True):
         row: dict[str, Any] = {"error": 1.0 - score, "test": test}
         if estimators:
             row["estimator"] = fitted
