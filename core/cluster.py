@@ -47,7 +47,7 @@ def add_workers_argument(
 ) -> None:
     """`--workers K` of a command that also takes `--ray`: `what` K local processes do
     (`kind` parses K); None when absent, so that the command can tell 1 from nothing
-    beside `--ray` (`local_cpus`). The help ends with the rule, the same in every command."""
+    beside `--ray` (`instance_cpus`). The help ends with the rule, the same in every command."""
     parser.add_argument(
         "--workers", type=kind, default=None, metavar="K", help=f"{what} (default: 1); {RULE}"
     )
@@ -68,7 +68,7 @@ def add_ray_argument(parser: argparse._ActionsContainer, *, work: str) -> None:
     )
 
 
-def local_cpus(address: str, *, workers: int | None) -> int | None:
+def instance_cpus(address: str, *, workers: int | None) -> int | None:
     """The CPUs of the Ray instance `--ray ADDRESS` starts beside `--workers K` (`workers`,
     None when not given: this machine's); None for a cluster, whose CPUs decide.
 
@@ -109,18 +109,18 @@ class RaySession:
 
 
 @contextmanager
-def ray_session(address: str, *, workers: int | None = None) -> Iterator[RaySession]:
-    """Connect to the cluster at `address` (or start a local instance of `workers` CPUs,
-    the value of `--workers`: `local_cpus`), check that its workers import the same
-    knotlog, and disconnect at the end.
+def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RaySession]:
+    """Connect to the cluster at `address` (or start a local instance of `local_cpus`
+    CPUs, `--workers`' K: `instance_cpus`), check that its workers import the same knotlog,
+    and disconnect at the end.
 
     Raises
     ------
     KnotlogError
-        `workers` with a cluster's address (before anything else), Ray is not installed,
+        `local_cpus` with a cluster's address (before anything else), Ray is not installed,
         the cluster cannot be reached, or its workers run another knotlog (or none).
     """
-    cpus = local_cpus(address, workers=workers)
+    cpus = instance_cpus(address, workers=local_cpus)
     ray = import_ray()
     options: dict[str, Any] = {"logging_level": logging.WARNING, "log_to_driver": False}
     if address == LOCAL:

@@ -60,11 +60,11 @@ def test_an_address_nothing_answers_at_is_one_line_at_once() -> None:
 
 
 def test_workers_size_a_local_instance_and_nothing_for_a_cluster() -> None:
-    assert cluster.local_cpus(cluster.LOCAL, workers=3) == 3
-    assert cluster.local_cpus(cluster.LOCAL, workers=None) is None  # the machine's CPUs
-    assert cluster.local_cpus("auto", workers=None) is None
+    assert cluster.instance_cpus(cluster.LOCAL, workers=3) == 3
+    assert cluster.instance_cpus(cluster.LOCAL, workers=None) is None  # the machine's CPUs
+    assert cluster.instance_cpus("auto", workers=None) is None
     with pytest.raises(KnotlogError, match=r"^--workers with --ray ray://head:10001: "):
-        cluster.local_cpus("ray://head:10001", workers=1)
+        cluster.instance_cpus("ray://head:10001", workers=1)
 
 
 RAY_COMMANDS = {

@@ -27,13 +27,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     )
     db_path: Path = args.db
     if args.ray is not None:  # `--workers` beside `--ray ADDRESS`: refused before loading
-        cluster.local_cpus(args.ray, workers=args.workers)
+        cluster.instance_cpus(args.ray, workers=args.workers)
     started = time.perf_counter()
     data = dataset.load(db_path, settings.feature_sets)
     if args.ray is None:
         result = evaluate(data, settings, progress=args.progress)
     else:
-        with cluster.ray_session(args.ray, workers=args.workers) as session:
+        with cluster.ray_session(args.ray, local_cpus=args.workers) as session:
             result = evaluate(data, settings, progress=args.progress, ray=session)
     out_dir: Path = args.out or db_path.parent / "report"
     md_path, json_path = report.write(result, out_dir)

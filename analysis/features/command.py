@@ -85,5 +85,5 @@ def _ray_session(args: argparse.Namespace, stack: ExitStack) -> RayRun | None:
     from knotlog.analysis.features.on_ray import RayRun
 
     start = time.perf_counter()
-    session = stack.enter_context(cluster.ray_session(args.ray, workers=args.workers))
+    session = stack.enter_context(cluster.ray_session(args.ray, local_cpus=args.workers))
     return RayRun(session, time.perf_counter() - start)
