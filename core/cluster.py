@@ -1,6 +1,7 @@
-"""Running a command's work on Ray: the `--ray [ADDRESS]` option, the session that
-connects to a cluster (or starts a local instance) and checks that its workers run this
-knotlog, and the watch that names a lost node in one warning line.
+"""Running a command's work on Ray: the `--ray [ADDRESS]` option and the one rule for
+`--workers K` beside it, the session that connects to a cluster (or starts a local
+instance) and checks that its workers run this knotlog, and the watch that names a lost
+node in one warning line.
 
 Ray is an optional extra (`pip install 'knotlog[ray]'`): nothing imports it unless a
 command is given `--ray`. The work itself (which tasks, what they return) belongs to the
