@@ -23,7 +23,7 @@ from knotlog.analysis.evaluate.settings import (
     PROTOCOLS,
 )
 from knotlog.analysis.learn import solvers
-from knotlog.core.cli import PROG, Command, int_in, positive_int, warn
+from knotlog.core.cli import PROG, Command, Example, int_in, positive_int, warn
 from knotlog.core.cluster import add_ray_argument, add_workers_argument
 from knotlog.core.progress import add_progress_argument
 from knotlog.core.terminal import one_line
@@ -41,6 +41,18 @@ def add_db_argument(parser: argparse.ArgumentParser, what: str = "the index data
         default=Path(DEFAULT_QUERY_DB),
         metavar="FILE",
         help=f"{what} (default: {DEFAULT_QUERY_DB})",
+    )
+
+
+def add_format_argument(parser: argparse.ArgumentParser, *, summary: str = "") -> None:
+    """`--format {table,csv,json}` of the commands whose rows `query.write` prints;
+    `summary`: where the lines after the rows go, when not with them."""
+    parser.add_argument(
+        "--format",
+        choices=("table", "csv", "json"),
+        default="table",
+        help="table: aligned columns for a terminal; csv: a header line, then one line per "
+        f"row; json: an array of objects, one per row{summary} (default: table)",
     )
 
 
@@ -100,7 +112,7 @@ def add_query_arguments(parser: argparse.ArgumentParser) -> None:
         "file outside it can be read",
     )
     add_db_argument(parser, "the index database")
-    parser.add_argument("--format", choices=("table", "csv", "json"), default="table")
+    add_format_argument(parser)
     parser.add_argument(
         "--allow-files",
         action="store_true",
@@ -258,29 +270,70 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _query_notes() -> str:
+    from knotlog.analysis import catalog
+
+    return catalog.listing()
+
+
 COMMANDS: list[Command] = [
     Command(
         "index",
         "index episode files into a DuckDB database, incrementally",
         add_index_arguments,
         run_index,
+        examples=(
+            Example("knotlog index", f"index {DEFAULT_LOGDIR} into {DEFAULT_QUERY_DB}"),
+            Example(
+                "knotlog index logs/default --clouds --workers 2",
+                "the same with each step's scene cloud, reading with two processes",
+            ),
+        ),
     ),
     Command(
         "query",
         "run read-only SQL on the index and print the result",
         add_query_arguments,
         run_query,
+        examples=(
+            Example('knotlog query "SHOW ALL TABLES"', "the index's tables and views"),
+            Example('knotlog query "DESCRIBE steps"', "the columns of the steps table"),
+            Example(
+                'knotlog query "FROM failure_reasons" --format csv',
+                "why each primitive failed, and how often, as CSV",
+            ),
+        ),
+        notes=_query_notes,
     ),
     Command(
         "features",
         "compute every indexed step's features (TSC, VFH baseline, trajectory) into the index",
         add_features_arguments,
         run_features,
+        examples=(
+            Example("knotlog features --workers 2", "every feature set of every indexed step"),
+            Example("knotlog features --kind tsc,vfh", "only the TSC and VFH features"),
+        ),
     ),
     Command(
         "evaluate",
         "cross-validate SVMs on the features: the paper's Table 1, nested CV, controls, curves",
         add_evaluate_arguments,
         run_evaluate,
+        examples=(
+            Example(
+                "knotlog evaluate --workers 2",
+                f"every protocol on every feature set, into {DEFAULT_LOGDIR}/report/",
+            ),
+            Example(
+                "knotlog evaluate --protocol paper --features tsc,vfh",
+                "the paper's Table 1 only, for TSC and VFH",
+            ),
+            Example(
+                "knotlog evaluate --protocol nested --repeats 1 --permutations 1 "
+                f"--out {DEFAULT_LOGDIR}/quick-report",
+                "a quicker nested estimate, in a report of its own",
+            ),
+        ),
     ),
 ]

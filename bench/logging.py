@@ -68,7 +68,7 @@ def writer_alone(
         from knotlog.recorder.episode import episode_seed, run_episode
         from knotlog.recorder.log.recording import RecordConfig, episode_header
         from knotlog.recorder.log.writer import EpisodeWriter
-        from knotlog.recorder.records import EpisodeSettings
+        from knotlog.recorder.settings import EpisodeSettings
 
     settings = EpisodeSettings() if max_steps is None else EpisodeSettings(max_steps=max_steps)
     start = time.perf_counter()

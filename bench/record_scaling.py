@@ -143,7 +143,7 @@ def drive(episodes: int, max_steps: int, passes: int, scratch: Path) -> list[dic
     from knotlog.recorder.simulator_import import simulator_import
 
     with simulator_import():
-        from knotlog.recorder.records import EpisodeSettings
+        from knotlog.recorder.settings import EpisodeSettings
 
     timings = []
     for repeat in range(passes):  # forwards, then backwards: a drifting load cancels out

@@ -148,7 +148,7 @@ def run_episodes(n_steps: int, timers: Timers, *, max_steps: int | None) -> tupl
     """(steps, wall s) of the default episodes from seed 0 until they hold `n_steps`
     (each cut after `max_steps`, when given)."""
     from knotlog.recorder import episode
-    from knotlog.recorder.records import EpisodeSettings
+    from knotlog.recorder.settings import EpisodeSettings
 
     settings = EpisodeSettings() if max_steps is None else EpisodeSettings(max_steps=max_steps)
     steps = 0

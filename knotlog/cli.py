@@ -17,12 +17,18 @@ from knotlog import __version__
 from knotlog.analysis import commands as analysis_commands
 from knotlog.analysis.model import commands as model_commands
 from knotlog.analysis.review import commands as review_commands
-from knotlog.core.cli import PROG, Command, KnotlogArgumentParser
+from knotlog.core.cli import PROG, Command, Example, KnotlogArgumentParser
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import OutputError, guarded_stdout, one_line
 from knotlog.recorder import commands as recorder_commands
 
 COMMAND_MODULES = (recorder_commands, analysis_commands, model_commands, review_commands)
+# The start of the pipeline `just demo` runs; each command's --help has its own examples.
+EXAMPLES = (
+    Example("knotlog record --steps 300 --workers 2", "record 300 steps into logs/default"),
+    Example("knotlog index", "index them into logs/default/index.duckdb"),
+    Example('knotlog query "FROM label_counts"', "how many steps of each label"),
+)
 
 
 def _package_version() -> str:
@@ -38,14 +44,22 @@ def all_commands() -> list[Command]:
 
 def build_parser(commands: Sequence[Command] | None = None) -> KnotlogArgumentParser:
     parser = KnotlogArgumentParser(
-        prog=PROG, description="Record and analyse simulated knot-tying episodes."
+        prog=PROG,
+        description="Record and analyse simulated knot-tying episodes.",
+        examples=EXAMPLES,
     )
     parser.add_argument("--version", action="version", version=f"{PROG} {_package_version()}")
     sub = parser.add_subparsers(
         dest="command", metavar="COMMAND", required=True, parser_class=KnotlogArgumentParser
     )
     for command in all_commands() if commands is None else commands:
-        command_parser = sub.add_parser(command.name, help=command.help, description=command.help)
+        command_parser = sub.add_parser(
+            command.name,
+            help=command.help,
+            description=command.help,
+            examples=command.examples,
+            notes=command.notes,
+        )
         command.add_arguments(command_parser)
         command_parser.set_defaults(run_command=command.run)
     return parser

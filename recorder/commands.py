@@ -12,7 +12,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING
 
-from knotlog.core.cli import Command
+from knotlog.core.cli import Command, Example
 from knotlog.core.cluster import add_ray_argument, add_workers_argument
 from knotlog.core.progress import add_progress_argument
 from knotlog.core.text_table import aligned
@@ -25,7 +25,8 @@ from knotlog.recorder.progress import StepProgress, StepTally
 from knotlog.recorder.simulator_import import simulator_import
 
 if TYPE_CHECKING:
-    from knotlog.recorder.records import EpisodeSettings, StepRecord
+    from knotlog.recorder.records import StepRecord
+    from knotlog.recorder.settings import EpisodeSettings
 
 COMMANDS: list[Command] = []  # in `knotlog --help` order
 
@@ -73,7 +74,14 @@ def _table_cell(value: object) -> str:
 
 def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
     add_episode_arguments(parser)
-    parser.add_argument("--format", choices=("table", "jsonl"), default="table")
+    parser.add_argument(
+        "--format",
+        choices=("table", "jsonl"),
+        default="table",
+        help="table: aligned columns, then the summary; jsonl: one JSON object per step "
+        f"({', '.join(name for name, _, _ in TABLE_COLUMNS)}), the summary on stderr "
+        "(default: table)",
+    )
     add_progress_argument(parser)
 
 
@@ -110,6 +118,13 @@ COMMANDS.append(
         "run episodes and print each step's outcome, then a summary",
         add_simulate_arguments,
         run_simulate,
+        examples=(
+            Example("knotlog simulate --episodes 2", "two episodes, a table of their steps"),
+            Example(
+                "knotlog simulate --steps 50 --noise 0 --format jsonl",
+                "the nominal plans, one JSON object per step",
+            ),
+        ),
     )
 )
 
@@ -167,6 +182,20 @@ COMMANDS.append(
         "record episodes to MCAP files, one per episode, with worker processes",
         add_record_arguments,
         run_record,
+        examples=(
+            Example(
+                "knotlog record --steps 300 --workers 2 --resume",
+                f"the default dataset into {DEFAULT_OUT}, or what it still lacks",
+            ),
+            Example(
+                f"knotlog record --out {DEFAULT_OUT} --steps 300 --workers 2 --overwrite",
+                "record it again from the start, replacing its episode files",
+            ),
+            Example(
+                "knotlog record --out logs/noisy --episodes 10 --noise 0.8 --depth-noise 0.002",
+                "ten noisier episodes in a folder of their own",
+            ),
+        ),
     )
 )
 COMMANDS.append(
@@ -175,5 +204,9 @@ COMMANDS.append(
         "summarise episode files: seed, steps and labels, topics, duration, size",
         add_info_arguments,
         run_info,
+        examples=(
+            Example(f"knotlog info {DEFAULT_OUT}/episode-0.mcap", "the first episode's summary"),
+            Example(f"knotlog info {DEFAULT_OUT}/*.mcap", "every episode of the default dataset"),
+        ),
     )
 )

@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 from knotlog.recorder import camera as cam
 from knotlog.recorder.executor import StepTrace, execute
 from knotlog.recorder.primitives import RopeState
-from knotlog.recorder.records import EpisodeSettings
 from knotlog.recorder.rope import random_centreline
+from knotlog.recorder.settings import EpisodeSettings
 from knotlog.recorder.topology import analyse
 from knotlog.recorder.trajectory import StepPlan
 from knotlog.recorder.world import World

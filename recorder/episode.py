@@ -12,7 +12,8 @@ import numpy as np
 
 from knotlog.recorder.environment import Environment
 from knotlog.recorder.policy import Policy, ScriptedPolicy, Stop
-from knotlog.recorder.records import LABEL_FAILURE, EpisodeSettings, StepRecord, StepResult
+from knotlog.recorder.records import LABEL_FAILURE, StepRecord, StepResult
+from knotlog.recorder.settings import EpisodeSettings
 
 EPISODES_PER_BASE_SEED = 100_000
 

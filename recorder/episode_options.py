@@ -4,19 +4,16 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
-from typing import TYPE_CHECKING
 
 from knotlog.core.cli import non_negative_float, non_negative_int, positive_int, unit_float
-from knotlog.recorder.simulator_import import simulator_import
-
-if TYPE_CHECKING:
-    from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
 
 DEFAULT_STEPS = 300
 
 
 def add_episode_arguments(parser: argparse.ArgumentParser) -> None:
     """The options that choose episodes and their settings (`simulate`, `record`)."""
+    default = EpisodeSettings()
     amount = parser.add_mutually_exclusive_group()
     amount.add_argument(
         "--steps",
@@ -32,27 +29,26 @@ def add_episode_arguments(parser: argparse.ArgumentParser) -> None:
         "--noise",
         type=unit_float,
         metavar="X",
-        help="execution variation in [0, 1] (default: EpisodeSettings.noise)",
+        help="execution variation in [0, 1]; 0 runs the nominal plans "
+        f"(default: {default.noise:g})",
     )
     parser.add_argument(
         "--depth-noise",
         type=non_negative_float,
         metavar="M",
-        help="depth noise std in metres at 1 m range (default: EpisodeSettings.depth_noise_m)",
+        help="depth noise std in metres at 1 m range, growing with depth squared "
+        f"(default: {default.depth_noise_m:g})",
     )
     parser.add_argument(
         "--max-steps",
         type=positive_int,
         metavar="N",
-        help="end each episode after N steps (default: EpisodeSettings.max_steps)",
+        help=f"end each episode after N steps (default: {default.max_steps})",
     )
 
 
 def episode_settings(args: argparse.Namespace) -> EpisodeSettings:
     """`EpisodeSettings` with the options of `add_episode_arguments` applied."""
-    with simulator_import():
-        from knotlog.recorder.records import EpisodeSettings
-
     settings = EpisodeSettings()
     if args.noise is not None:
         settings = replace(settings, noise=args.noise)

@@ -20,7 +20,7 @@ from knotlog.recorder import perception
 from knotlog.recorder.exceptions import PlanningError
 from knotlog.recorder.memory import Memory
 from knotlog.recorder.primitives import SEQUENCE, Plan, Primitive, Scene, Variation
-from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
 from knotlog.recorder.topology import Topology, analyse
 from knotlog.recorder.trajectory import StepPlan
 

@@ -15,14 +15,6 @@ LABEL_FAILURE = "failure"
 
 
 @dataclass(frozen=True)
-class EpisodeSettings:
-    noise: float = 0.45  # scales every per-step variation; 0 = nominal plans only
-    depth_noise_m: float = 0.0  # depth noise std at 1 m (grows with depth squared)
-    max_failures: int = 4
-    max_steps: int = 14
-
-
-@dataclass(frozen=True)
 class StepResult:
     episode: int  # the episode's seed
     step: int

@@ -14,7 +14,7 @@ from knotlog.recorder.episode import run_episode
 from knotlog.recorder.log.recording import RecordConfig, episode_header, episode_path
 from knotlog.recorder.log.writer import EpisodeWriter
 from knotlog.recorder.policy import Action, ScriptedPolicy, Stop, step_rng
-from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
 
 MISAIM_M = 0.05
 CLEAR_M = 0.03  # no rope this close to where the jaws close

@@ -9,10 +9,8 @@ from pathlib import Path
 
 from knotlog_runner import REPO
 
-from knotlog.analysis.evaluate.table import DDL as EVALUATIONS_DDL
-from knotlog.analysis.features.store import FEATURES_DDL
+from knotlog.analysis import catalog
 from knotlog.analysis.index import store
-from knotlog.analysis.model.prediction import PREDICTIONS_DDL
 from knotlog.schemas import SCHEMA_VERSION, topics
 
 DOCS = REPO / "docs"
@@ -75,7 +73,7 @@ def index_columns(tmp_path: Path) -> tuple[dict[str, list[str]], dict[str, list[
     with the tables the features, evaluate and predict commands add."""
     con = store.open_for_writing(tmp_path / "index.duckdb")
     try:
-        for ddl in (FEATURES_DDL, EVALUATIONS_DDL, PREDICTIONS_DDL):
+        for ddl in catalog.command_tables():
             con.execute(ddl)
         found: dict[str, dict[str, list[str]]] = {"BASE TABLE": {}, "VIEW": {}}
         for kind, table, column in con.execute(

@@ -15,7 +15,7 @@ from knotlog.recorder.log import messages
 from knotlog.recorder.memory import EndPlacement, Memory
 from knotlog.recorder.policy import draw_variation, perceive, step_rng
 from knotlog.recorder.primitives import REGISTRY
-from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
 from knotlog.schemas import topics
 from knotlog.schemas.episode_file import EpisodeFile, episode_infos, step_results
 from knotlog.schemas.generated.knotlog.step_plan_pb2 import StepPlan

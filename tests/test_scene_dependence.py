@@ -14,7 +14,7 @@ import pytest
 from knotlog.recorder.environment import Environment
 from knotlog.recorder.policy import ScriptedPolicy, Stop
 from knotlog.recorder.primitives import NAMES
-from knotlog.recorder.records import EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
 
 # The rope is displaced by a smooth random field with this standard deviation (metres)
 # before the replay, then settled; larger displacements are tried until both labels show.

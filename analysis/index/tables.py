@@ -15,6 +15,7 @@ import pyarrow as pa
 @dataclass(frozen=True)
 class Table:
     name: str
+    about: str  # what a row is, in one line (`knotlog query --help` lists it)
     schema: pa.Schema
     sql_types: tuple[str, ...]  # DuckDB type of each column, in schema order
 
@@ -28,9 +29,9 @@ class Table:
         return self.schema.empty_table()
 
 
-def _table(name: str, *columns: tuple[str, pa.DataType, str]) -> Table:
+def _table(name: str, about: str, *columns: tuple[str, pa.DataType, str]) -> Table:
     schema = pa.schema([pa.field(column, kind) for column, kind, _ in columns])
-    return Table(name, schema, tuple(sql for _, _, sql in columns))
+    return Table(name, about, schema, tuple(sql for _, _, sql in columns))
 
 
 _ID = ("episode_id", pa.int64(), "BIGINT NOT NULL")
@@ -38,6 +39,7 @@ _STEP = ("step", pa.int32(), "INTEGER NOT NULL")
 
 EPISODES = _table(
     "episodes",
+    "one row per episode file: path, content hash, seed, versions, settings, steps, knot tied",
     ("episode_id", pa.int64(), "BIGINT NOT NULL"),
     ("path", pa.string(), "VARCHAR NOT NULL"),
     ("size_bytes", pa.int64(), "BIGINT NOT NULL"),
@@ -65,6 +67,7 @@ EPISODES = _table(
 
 STEPS = _table(
     "steps",
+    "one row per step: attempted primitive, label (failure or the primitive), reason, crossings",
     _ID,
     _STEP,
     ("attempted", pa.string(), "VARCHAR NOT NULL"),
@@ -80,6 +83,7 @@ STEPS = _table(
 
 TRAJECTORIES = _table(
     "trajectories",
+    "gripper poses, 60 Hz while a plan runs: position, orientation, jaws closed, aperture",
     _ID,
     _STEP,
     ("gripper", pa.string(), "VARCHAR NOT NULL"),
@@ -91,6 +95,7 @@ TRAJECTORIES = _table(
 
 CHANNELS = _table(
     "channels",
+    "one row per file and topic: schema, encodings, message count",
     _ID,
     ("topic", pa.string(), "VARCHAR NOT NULL"),
     ("schema_name", pa.string(), "VARCHAR NOT NULL"),
@@ -102,6 +107,7 @@ CHANNELS = _table(
 POINT = pa.list_(pa.float32(), 3)  # one x, y, z point: DuckDB FLOAT[3]
 CLOUDS = _table(
     "clouds",
+    "each step's scene cloud as points (only with knotlog index --clouds)",
     _ID,
     _STEP,
     ("time_ns", pa.int64(), "BIGINT NOT NULL"),
@@ -111,6 +117,7 @@ CLOUDS = _table(
 
 INDEX_ERRORS = _table(
     "index_errors",
+    "files that could not be indexed and links not followed: kind, message",
     ("path", pa.string(), "VARCHAR NOT NULL"),
     ("kind", pa.string(), "VARCHAR NOT NULL"),
     ("message", pa.string(), "VARCHAR NOT NULL"),
@@ -123,6 +130,7 @@ INDEX_ERRORS = _table(
 # another format is rebuilt from the files on the next `knotlog index`.
 INDEX_FORMAT = "1"
 INDEX_INFO_DDL = "CREATE TABLE IF NOT EXISTS index_info (key VARCHAR NOT NULL, value VARCHAR)"
+INDEX_INFO_ABOUT = "the index's settings: its format (an index of another is rebuilt)"
 
 # Tables of an episode's rows, children first (the order rows are deleted in).
 EPISODE_TABLES: tuple[Table, ...] = (STEPS, TRAJECTORIES, CHANNELS, CLOUDS, EPISODES)

@@ -5,18 +5,30 @@ docs/index.md documents each one (checked by a test); `knotlog query 'FROM label
 
 from __future__ import annotations
 
-VIEWS: dict[str, str] = {
-    # Steps per label, with the share of all steps.
-    "label_counts": """
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class View:
+    about: str  # what a row is, in one line (`knotlog query --help` lists it)
+    sql: str
+
+
+VIEWS: dict[str, View] = {
+    "label_counts": View(
+        "steps per label, with the share of all steps",
+        """
         SELECT label, count(*) AS steps,
                round(100.0 * count(*) / sum(count(*)) OVER (), 1) AS percent
         FROM steps
         GROUP BY label
         ORDER BY label = 'failure', steps DESC, label
     """,
-    # Per attempted primitive and failure reason: failures, attempts of that primitive,
-    # and the reason's share of those attempts.
-    "failure_reasons": """
+    ),
+    "failure_reasons": View(
+        "per attempted primitive and failure reason: failures, the primitive's attempts, "
+        "the reason's share of them",
+        """
         WITH attempts AS (SELECT attempted, count(*) AS attempts FROM steps GROUP BY attempted)
         SELECT s.attempted, s.reason, count(*) AS failures, a.attempts,
                round(100.0 * count(*) / a.attempts, 1) AS percent_of_attempts
@@ -25,8 +37,10 @@ VIEWS: dict[str, str] = {
         GROUP BY s.attempted, s.reason, a.attempts
         ORDER BY s.attempted, failures DESC, s.reason
     """,
-    # One row per episode: its outcome and labels in step order.
-    "episode_outcomes": """
+    ),
+    "episode_outcomes": View(
+        "one row per episode: its status, successes, failures, knot tied, labels in step order",
+        """
         SELECT e.episode_id, e.path, e.seed, e.status, e.n_steps,
                count(s.step) FILTER (WHERE s.label <> 'failure') AS successes,
                count(s.step) FILTER (WHERE s.label = 'failure') AS failures,
@@ -38,8 +52,9 @@ VIEWS: dict[str, str] = {
         GROUP BY e.episode_id, e.path, e.seed, e.status, e.n_steps, e.knot_tied, e.duration_s
         ORDER BY e.seed, e.path
     """,
+    ),
 }
 
 
 def create_statements() -> list[str]:
-    return [f"CREATE OR REPLACE VIEW {name} AS {sql.strip()}" for name, sql in VIEWS.items()]
+    return [f"CREATE OR REPLACE VIEW {name} AS {v.sql.strip()}" for name, v in VIEWS.items()]

@@ -11,12 +11,14 @@ from pathlib import Path
 
 from knotlog.analysis import feature_kinds
 from knotlog.analysis.commands import DEFAULT_QUERY_DB as DEFAULT_DB
-from knotlog.analysis.commands import add_db_argument, add_solver_argument
+from knotlog.analysis.commands import add_db_argument, add_format_argument, add_solver_argument
 from knotlog.analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
-from knotlog.core.cli import PROG, Command, float_in, int_in, warn
+from knotlog.core.cli import PROG, Command, Example, float_in, int_in, warn
 from knotlog.core.errors import KnotlogError
 
 MODEL_SUFFIX = ".knotlog-model"
+_MODEL_DIR = str(Path(DEFAULT_DB).parent)  # where `knotlog train` writes by default
+_MODEL = f"{_MODEL_DIR}/model-tsc{MODEL_SUFFIX}"
 
 
 def default_model_path(db_path: Path, kind: str) -> Path:
@@ -123,7 +125,7 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"classify every indexed step from the index's features and write its "
         f"predictions table (the default without EPISODEs: {DEFAULT_DB})",
     )
-    parser.add_argument("--format", choices=("table", "csv", "json"), default="table")
+    add_format_argument(parser, summary="; with csv and json the summary goes to stderr")
 
 
 def run_predict(args: argparse.Namespace) -> int:
@@ -170,11 +172,31 @@ COMMANDS: list[Command] = [
         "train the SVM on every indexed step's features and write a model file",
         add_train_arguments,
         run_train,
+        examples=(
+            Example(
+                "knotlog train",
+                f"the TSC model, C by cross-validation, into {_MODEL_DIR}/model-tsc{MODEL_SUFFIX}",
+            ),
+            Example(
+                "knotlog train --features vfh --C 1",
+                f"the VFH baseline's model with C = 1, into {_MODEL_DIR}/model-vfh{MODEL_SUFFIX}",
+            ),
+        ),
     ),
     Command(
         "predict",
         "classify steps with a model file: the index's (--db) or episode files'",
         add_predict_arguments,
         run_predict,
+        examples=(
+            Example(
+                f"knotlog predict {_MODEL} --db {DEFAULT_DB}",
+                "every indexed step, into the index's predictions table",
+            ),
+            Example(
+                f"knotlog predict {_MODEL} {_MODEL_DIR}/episode-3.mcap --format csv",
+                "the steps of one episode file, as CSV",
+            ),
+        ),
     ),
 ]

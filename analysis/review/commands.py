@@ -11,9 +11,10 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from knotlog.core.cli import Command, ip_address, port_number
+from knotlog.core.cli import Command, Example, ip_address, port_number
 
 DEFAULT_DB = "logs/default/index.duckdb"
+GRPC_PORT, WEB_PORT = 9876, 9090
 
 
 def add_review_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,17 +51,26 @@ def add_review_arguments(parser: argparse.ArgumentParser) -> None:
     sink.add_argument(
         "--serve",
         action="store_true",
-        help="serve rerun's web viewer and the recording on 127.0.0.1 only (every port; "
-        "--bind widens it) and print the viewer's URL; Ctrl-C stops",
+        help="serve rerun's web viewer (on --web-port) and the recording (on --grpc-port) "
+        "at --bind's address, 127.0.0.1 by default: this machine only; print the viewer's "
+        "URL and serve until Ctrl-C",
     )
     sink.add_argument(
         "--spawn", action="store_true", help="spawn the native viewer (the default on a display)"
     )
     parser.add_argument(
-        "--grpc-port", type=port_number, default=9876, metavar="N", help="--serve's data port"
+        "--grpc-port",
+        type=port_number,
+        default=GRPC_PORT,
+        metavar="N",
+        help=f"--serve's data port, the recording's (default: {GRPC_PORT})",
     )
     parser.add_argument(
-        "--web-port", type=port_number, default=9090, metavar="N", help="--serve's web port"
+        "--web-port",
+        type=port_number,
+        default=WEB_PORT,
+        metavar="N",
+        help=f"--serve's web port, the viewer's (default: {WEB_PORT})",
     )
     parser.add_argument(
         "--bind",
@@ -101,5 +111,19 @@ COMMANDS: list[Command] = [
         "show an episode, or the indexed steps an SQL condition selects, in rerun",
         add_review_arguments,
         run_review,
+        examples=(
+            Example(
+                "knotlog review logs/default/episode-3.mcap --save logs/default/episode-3.rrd",
+                "episode 3 into a recording; open it with rerun logs/default/episode-3.rrd",
+            ),
+            Example(
+                "knotlog review logs/default/episode-3.mcap --serve",
+                f"the same in rerun's web viewer, at http://localhost:{WEB_PORT}",
+            ),
+            Example(
+                "knotlog review --where \"label = 'failure'\" --save logs/default/failures.rrd",
+                "every failed step of the index, one after another, in one recording",
+            ),
+        ),
     ),
 ]

@@ -19,7 +19,8 @@ from knotlog.recorder.log.writer import EpisodeWriter
 from knotlog.schemas import topics
 
 if TYPE_CHECKING:
-    from knotlog.recorder.records import EpisodeSettings, StepResult
+    from knotlog.recorder.records import StepResult
+    from knotlog.recorder.settings import EpisodeSettings
 
 
 @dataclass(frozen=True)
