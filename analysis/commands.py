@@ -25,8 +25,9 @@ from knotlog.analysis.evaluate.settings import (
 from knotlog.analysis.learn import solvers
 from knotlog.core.cli import PROG, Command, Example, int_in, positive_int, warn
 from knotlog.core.cluster import add_ray_argument, add_workers_argument
-from knotlog.core.progress import add_progress_argument
-from knotlog.core.terminal import one_line
+from knotlog.core.errors import KnotlogError
+from knotlog.core.progress import Status, add_progress_argument
+from knotlog.core.terminal import located, one_line
 
 DEFAULT_LOGDIR = "logs/default"
 DB_NAME = "index.duckdb"
@@ -93,6 +94,11 @@ def run_index(args: argparse.Namespace) -> int:
     from knotlog.analysis.index import indexer
 
     roots = [Path(p) for p in args.logdirs] or [Path(DEFAULT_LOGDIR)]
+    if not args.logdirs and not roots[0].exists():
+        raise KnotlogError(
+            f"no folder {located(roots[0])}, the default LOGDIR; name the folders of the "
+            "episode files: knotlog index LOGDIR ... [--db FILE]"
+        )
     db_path: Path = args.db or (roots[0] if not roots[0].is_file() else roots[0].parent) / DB_NAME
     report = indexer.index(roots, db_path, clouds=args.clouds, progress=args.progress, warn=warn)
     print("\n".join(indexer.summary_lines(report, db_path)), flush=True)
@@ -190,9 +196,11 @@ def add_features_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_features(args: argparse.Namespace) -> int:
-    from knotlog.analysis.features.command import run_features as run
+    # Loading the feature code and planning take seconds before there is a step to count.
+    with Status(args.progress, f"features: finding the steps of {args.db} to compute") as waiting:
+        from knotlog.analysis.features.command import run_features as run
 
-    return run(args)
+        return run(args, waiting=waiting)
 
 
 def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -265,9 +273,11 @@ def add_solver_argument(parser: argparse.ArgumentParser, *, table_1: bool = Fals
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from knotlog.analysis.evaluate.command import run_evaluate as run
+    # Loading the evaluation code and the features take seconds before the first fit.
+    with Status(args.progress, f"evaluate: loading the features of {args.db}") as waiting:
+        from knotlog.analysis.evaluate.command import run_evaluate as run
 
-    return run(args)
+        return run(args, waiting=waiting)
 
 
 def _query_notes() -> str:

@@ -68,8 +68,7 @@ class SqlError(KnotlogError):
 def connect(db_path: Path, *, allow_files: bool = False) -> duckdb.DuckDBPyConnection:
     """The index at `db_path`, read-only and locked down as the module says; one-line
     `KnotlogError`s for a missing index or one being written by another process."""
-    if not db_path.is_file():
-        raise KnotlogError(f"no index at {db_path}; make one with `knotlog index`")
+    database.require_index(db_path)
     # Given at connect time, so they hold from the first statement; the lock comes after.
     config: database.DuckDBConfig = {**_LOCKED_DOWN, "enable_external_access": allow_files}
     con = database.connect(db_path, read_only=True, config=config)

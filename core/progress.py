@@ -1,8 +1,11 @@
 """Progress bars on stderr, and the `--progress` option that controls them.
 
-A bar is drawn only when stderr is a terminal, or when forced. It never writes to
-stdout: when stdout shares stderr's terminal, lines printed to `sys.stdout` while a bar
-is up are routed above it; when stdout is a pipe or a file it is left untouched.
+A bar is drawn only when stderr is a terminal, or when forced. Every bar ends with the
+time elapsed and the time left (estimated from the recent rate; `?` until there is one),
+and a `Status` shows a spinner with the time elapsed while a command prepares work it
+cannot count yet. Neither writes to stdout: when stdout shares stderr's terminal, lines
+printed to `sys.stdout` while a bar is up are routed above it; when stdout is a pipe or a
+file it is left untouched.
 """
 
 from __future__ import annotations
@@ -20,9 +23,12 @@ from rich.progress import (
     MofNCompleteColumn,
     Progress,
     ProgressColumn,
+    SpinnerColumn,
+    Task,
     TaskID,
     TextColumn,
 )
+from rich.text import Text
 
 ProgressMode = Literal["auto", "always", "never"]
 PROGRESS_MODES: tuple[ProgressMode, ...] = ("auto", "always", "never")
@@ -56,17 +62,38 @@ def same_terminal(a: TextIO, b: TextIO) -> bool:
         return False
 
 
+def clock(seconds: float) -> str:
+    """A duration as a clock reads: `m:ss`, or `h:mm:ss` from an hour on."""
+    minutes, secs = divmod(int(seconds), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02}:{secs:02}" if hours else f"{minutes}:{secs:02}"
+
+
+class TimeColumn(ProgressColumn):
+    """`· 0:12 elapsed · 1:05 left`: the left time from rich's estimate of the recent
+    rate, `?` until there is one; no left time for a task without a total."""
+
+    def render(self, task: Task) -> Text:
+        text = f"· {clock(task.elapsed or 0.0)} elapsed"
+        if task.total is not None:
+            left = task.time_remaining
+            text += f" · {'?' if left is None else clock(left)} left"
+        return Text(text)
+
+
 def transient_bar(
     mode: ProgressMode, *columns: str | ProgressColumn, redirect_stdout: bool = False
 ) -> Progress | None:
     """A started bar on stderr that disappears when stopped, or None when `mode` shows
-    none (auto: only when stderr is a terminal). Lines written to stderr while it shows,
-    and to stdout with `redirect_stdout`, are printed above it."""
+    none (auto: only when stderr is a terminal); `columns`, then the time elapsed and
+    left. Lines written to stderr while it shows, and to stdout with `redirect_stdout`,
+    are printed above it."""
     forced = mode == "always"
     if not (forced or (mode == "auto" and is_terminal(sys.stderr))):
         return None
     progress = Progress(
         *columns,
+        TimeColumn(),
         console=Console(file=sys.stderr, force_terminal=True if forced else None),
         transient=True,
         redirect_stdout=redirect_stdout,
@@ -74,6 +101,30 @@ def transient_bar(
     )
     progress.start()
     return progress
+
+
+class Status:
+    """A spinner, a text and the time elapsed on stderr while a command prepares work it
+    cannot count yet (nothing when `mode` shows no bar). A context manager; `stop` ends
+    it sooner, before the command's bar starts (one display at a time)."""
+
+    def __init__(self, mode: ProgressMode, text: str) -> None:
+        self._mode, self._text = mode, text
+        self._progress: Progress | None = None
+
+    def __enter__(self) -> Status:
+        self._progress = transient_bar(self._mode, SpinnerColumn(), TextColumn(self._text))
+        if self._progress is not None:
+            self._progress.add_task("", total=None)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        if self._progress is not None:
+            self._progress.stop()
+            self._progress = None
 
 
 class CountProgress:

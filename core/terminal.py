@@ -14,8 +14,10 @@ A write to standard output can fail too (`> /dev/full`, a full disk): inside
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any, TextIO, TypeVar, cast
 
 _T = TypeVar("_T")
@@ -44,6 +46,18 @@ def _escape(char: str) -> str:
     if code < 0x100:
         return f"\\x{code:02x}"
     return f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"
+
+
+def located(path: Path) -> str:
+    """`path` for a message, printable; a relative one says the folder it is relative to
+    (a default such as logs/default means nothing outside the project's folder)."""
+    if path.is_absolute():
+        return printable(path)
+    try:
+        here = os.getcwd()
+    except OSError:  # the current folder was removed
+        return f"{printable(path)} (relative to the current folder)"
+    return f"{printable(path)} (relative to the current folder, {printable(here)})"
 
 
 def flattened(value: object) -> str:

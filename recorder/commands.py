@@ -93,18 +93,22 @@ def run_simulate(args: argparse.Namespace) -> int:
         print(table_row([name for name, _, _ in TABLE_COLUMNS]), flush=True)
     tally = StepTally()
     progress = StepProgress(
-        tally, total_steps=steps, total_episodes=args.episodes, mode=args.progress
+        tally,
+        total_steps=steps,
+        total_episodes=args.episodes,
+        max_steps=settings.max_steps,
+        mode=args.progress,
     )
     with progress:
-        for _, records in iter_episodes(args.seed, settings, steps=steps, episodes=args.episodes):
+        for seed, records in iter_episodes(
+            args.seed, settings, steps=steps, episodes=args.episodes
+        ):
             for record in records:
                 fields = record.result.as_dict()
                 line = json.dumps(fields) if jsonl else table_row(list(fields.values()))
                 print(line, flush=True)
-                tally.add(record.result)
-                progress.refresh()
-            tally.episodes += 1
-            progress.refresh()
+                progress.step(record.result)
+            progress.episode_done(seed)
     summary = sys.stderr if jsonl else sys.stdout
     if not jsonl:
         print(file=summary)

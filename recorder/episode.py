@@ -12,8 +12,8 @@ import numpy as np
 
 from knotlog.recorder.environment import Environment
 from knotlog.recorder.policy import Policy, ScriptedPolicy, Stop
-from knotlog.recorder.records import LABEL_FAILURE, StepRecord, StepResult
-from knotlog.recorder.settings import EpisodeSettings
+from knotlog.recorder.records import StepRecord, StepResult
+from knotlog.recorder.settings import LABEL_FAILURE, EpisodeSettings
 
 EPISODES_PER_BASE_SEED = 100_000
 

@@ -11,9 +11,10 @@ from dataclasses import dataclass, field
 from types import TracebackType
 from typing import TYPE_CHECKING
 
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn
+from rich.progress import BarColumn, Progress, TaskID, TextColumn
 
 from knotlog.core.progress import ProgressMode, same_terminal, transient_bar
+from knotlog.recorder.settings import LABEL_FAILURE
 
 if TYPE_CHECKING:
     from knotlog.recorder.records import StepResult
@@ -34,8 +35,6 @@ class StepTally:
     resumed_steps: int = 0  # of `steps`, those found on disk (`--resume`): not in the rate
 
     def add(self, result: StepResult) -> None:
-        from knotlog.recorder.records import LABEL_FAILURE
-
         self.steps += 1
         self.failures += result.label == LABEL_FAILURE
         self.labels[result.label] += 1
@@ -56,8 +55,6 @@ class StepTally:
         return _percent(self.failures, self.steps)
 
     def summary_lines(self) -> list[str]:
-        from knotlog.recorder.records import LABEL_FAILURE
-
         lines = [
             f"steps         {self.steps}",
             f"episodes      {self.episodes}",
@@ -84,10 +81,14 @@ def _percent(part: int, whole: int) -> str:
 
 
 class StepProgress:
-    """Shows a tally: steps done, steps/s, episodes done, failure rate so far. The bar
-    counts towards `total_steps`, or `total_episodes` when only that is given.
+    """Shows a tally: steps done, steps/s, episodes done, failure rate so far, then the
+    time elapsed and left. The bar counts towards `total_steps`; when only
+    `total_episodes` is given it counts episodes, a running episode filling its share
+    step by step, as a fraction of `max_steps` (it may end sooner: its share then fills
+    at once), so that one long episode does not leave the bar empty.
 
-    A context manager; call `refresh` after each step and episode. Disabled, it is a no-op.
+    A context manager; call `step` for each step and `episode_done` for each finished
+    episode. Disabled, it only keeps the tally.
     """
 
     def __init__(
@@ -96,13 +97,15 @@ class StepProgress:
         *,
         total_steps: int | None = None,
         total_episodes: int | None = None,
+        max_steps: int = 1,
         mode: ProgressMode = "auto",
         description: str = "simulating",
     ) -> None:
         self.tally, self.total_episodes = tally, total_episodes
         self._total_steps, self._description = total_steps, description
-        self._mode = mode
+        self._max_steps, self._mode = max_steps, mode
         self._by_episodes = total_steps is None and total_episodes is not None
+        self._running: Counter[int] = Counter()  # episode seed -> its steps so far
         self._progress: Progress | None = None
         self._task: TaskID | None = None
 
@@ -111,14 +114,15 @@ class StepProgress:
             self._mode,
             TextColumn("{task.description}"),
             BarColumn(),
-            MofNCompleteColumn(),
+            TextColumn("{task.fields[count]}"),
             TextColumn("{task.fields[detail]}"),
             redirect_stdout=same_terminal(sys.stdout, sys.stderr),
         )
         if self._progress is None:
             return self
         total = self.total_episodes if self._by_episodes else self._total_steps
-        self._task = self._progress.add_task(self._description, total=total, detail=self._detail())
+        self._task = self._progress.add_task(self._description, total=total, count="", detail="")
+        self._refresh()  # from where a resumed recording stands
         return self
 
     def __exit__(
@@ -131,17 +135,38 @@ class StepProgress:
             self._progress.stop()
             self._progress = None
 
-    def _detail(self) -> str:
-        """What follows the bar's count: the other quantities, formatted."""
-        tally = self.tally
-        parts = [f"{tally.steps_per_s:.2f} steps/s", f"failure rate {tally.failure_rate()}"]
-        if self._by_episodes:
-            parts.insert(0, f"episodes · {tally.steps} steps")
-        else:
-            parts.insert(0, f"steps · {tally.episodes} episodes")
-        return " · ".join(parts)
+    def step(self, result: StepResult) -> None:
+        """One more step of the episode `result.episode` (a seed)."""
+        self.tally.add(result)
+        self._running[result.episode] += 1
+        self._refresh()
 
-    def refresh(self) -> None:
+    def episode_done(self, seed: int) -> None:
+        self.tally.episodes += 1
+        self._running.pop(seed, None)
+        self._refresh()
+
+    @property
+    def position(self) -> float:
+        """Where the bar stands: steps, or episodes with the running ones' shares."""
+        if not self._by_episodes:
+            return self.tally.steps
+        running = sum(min(n, self._max_steps) for n in self._running.values())
+        return self.tally.episodes + running / self._max_steps
+
+    def _fields(self) -> tuple[str, str]:
+        """The bar's count (`3/10`) and what follows it: the other quantities, formatted."""
+        tally = self.tally
+        if self._by_episodes:
+            count = f"{tally.episodes}/{self.total_episodes}"
+            parts = [f"episodes · {tally.steps} steps"]
+        else:
+            count = f"{tally.steps}/{self._total_steps}"
+            parts = [f"steps · {tally.episodes} episodes"]
+        parts += [f"{tally.steps_per_s:.2f} steps/s", f"failure rate {tally.failure_rate()}"]
+        return count, " · ".join(parts)
+
+    def _refresh(self) -> None:
         if self._progress is not None and self._task is not None:
-            done = self.tally.episodes if self._by_episodes else self.tally.steps
-            self._progress.update(self._task, completed=done, detail=self._detail())
+            count, detail = self._fields()
+            self._progress.update(self._task, completed=self.position, count=count, detail=detail)

@@ -1,5 +1,5 @@
-"""What an episode produces, one dataclass per record: the settings it ran with, each
-step's outcome, and everything a log needs to replay the step."""
+"""What an episode produces, one dataclass per record: each step's outcome, and everything
+a log needs to replay the step (the settings it ran with: `knotlog.recorder.settings`)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,6 @@ from numpy.typing import NDArray
 
 from knotlog.recorder.executor import GripperSample, RopeSample
 from knotlog.recorder.primitives.base import Plan, Variation
-
-LABEL_FAILURE = "failure"
 
 
 @dataclass(frozen=True)

@@ -16,8 +16,8 @@ from knotlog_runner import run_knotlog
 from knotlog import cli
 from knotlog.recorder import commands as recorder_commands
 from knotlog.recorder.exceptions import InvalidSettingError
-from knotlog.recorder.records import LABEL_FAILURE, StepRecord, StepResult
-from knotlog.recorder.settings import EpisodeSettings
+from knotlog.recorder.records import StepRecord, StepResult
+from knotlog.recorder.settings import LABEL_FAILURE, EpisodeSettings
 
 FIELDS = [
     "episode",

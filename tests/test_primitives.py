@@ -25,8 +25,7 @@ from knotlog.recorder.environment import Environment
 from knotlog.recorder.memory import Memory
 from knotlog.recorder.policy import choose_primitive, perceive
 from knotlog.recorder.primitives import NAMES, REGISTRY, Variation
-from knotlog.recorder.records import LABEL_FAILURE
-from knotlog.recorder.settings import EpisodeSettings
+from knotlog.recorder.settings import LABEL_FAILURE, EpisodeSettings
 from knotlog.recorder.topology import Topology, analyse
 from knotlog.recorder.trajectory import StepPlan
 

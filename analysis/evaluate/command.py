@@ -13,9 +13,11 @@ from knotlog.analysis.evaluate.evaluation import evaluate
 from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn import dataset
 from knotlog.core import cluster
+from knotlog.core.progress import Status
 
 
-def run_evaluate(args: argparse.Namespace) -> int:
+def run_evaluate(args: argparse.Namespace, *, waiting: Status) -> int:
+    """Evaluate and report; `waiting` (shown while the features load) ends before the bar."""
     settings = EvaluationSettings(
         feature_sets=tuple(args.features),
         protocol=args.protocol,
@@ -30,14 +32,16 @@ def run_evaluate(args: argparse.Namespace) -> int:
         cluster.instance_cpus(args.ray, workers=args.workers)
     started = time.perf_counter()
     data = dataset.load(db_path, settings.feature_sets)
+    waiting.stop()
     if args.ray is None:
         result = evaluate(data, settings, progress=args.progress)
     else:
         with cluster.ray_session(args.ray, local_cpus=args.workers) as session:
             result = evaluate(data, settings, progress=args.progress, ray=session)
     out_dir: Path = args.out or db_path.parent / "report"
-    md_path, json_path = report.write(result, out_dir)
-    n_rows = table.write(result, db_path)
+    with Status(args.progress, f"evaluate: writing the report into {out_dir}"):
+        md_path, json_path = report.write(result, out_dir)
+        n_rows = table.write(result, db_path)
     lines = [f"{result.n_steps} steps, {result.n_episodes} episodes, seed {settings.seed}", ""]
     if result.paper:
         lines += ["Table 1 (error rates; the paper's own figures on the right)", ""]

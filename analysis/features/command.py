@@ -13,13 +13,14 @@ from typing import TYPE_CHECKING, Any
 
 from knotlog.core import cluster
 from knotlog.core.errors import KnotlogError
-from knotlog.core.progress import CountProgress
+from knotlog.core.progress import CountProgress, Status
 
 if TYPE_CHECKING:
     from knotlog.analysis.features.on_ray import RayRun
 
 
-def run_features(args: argparse.Namespace) -> int:
+def run_features(args: argparse.Namespace, *, waiting: Status) -> int:
+    """Compute and write the features; `waiting` (shown while planning) ends before the bar."""
     import duckdb
 
     from knotlog.analysis import feature_kinds
@@ -44,6 +45,7 @@ def run_features(args: argparse.Namespace) -> int:
         con = store.open_index(db_path)
         stack.callback(con.close)
         tasks, n_steps = store.plan(con, db_path, {k: h for k, (h, _) in params.items()})
+        waiting.stop()
         todo = sum(len(t.steps) for t in tasks)
         computed = {k: 0 for k in kinds}
         with CountProgress(todo, label="features", unit="steps", mode=args.progress) as bar:

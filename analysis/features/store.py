@@ -46,8 +46,7 @@ SCENE_TOPIC = "/camera/points"
 
 def open_index(db_path: Path) -> duckdb.DuckDBPyConnection:
     """The index, opened for writing the features table; one-line errors otherwise."""
-    if not db_path.is_file():
-        raise KnotlogError(f"no index at {db_path}; make one with `knotlog index`")
+    database.require_index(db_path)
     con = database.connect(db_path)
     names = {row[0] for row in con.execute("SELECT table_name FROM duckdb_tables()").fetchall()}
     missing = {"episodes", "steps", "trajectories"} - names

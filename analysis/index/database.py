@@ -13,7 +13,7 @@ import duckdb
 import pyarrow as pa
 
 from knotlog.core.errors import KnotlogError
-from knotlog.core.terminal import flattened, printable
+from knotlog.core.terminal import flattened, located, printable
 
 
 def database_name(path: Path) -> str:
@@ -32,6 +32,16 @@ def database_name(path: Path) -> str:
 
 
 DuckDBConfig = dict[str, str | bool | int | float | list[str]]
+
+
+def require_index(db_path: Path) -> None:
+    """The one-line `KnotlogError` of every command that reads an index (`--db`) when
+    there is none at `db_path`."""
+    if not db_path.is_file():
+        raise KnotlogError(
+            f"no index at {located(db_path)}; make one with `knotlog index`, or name "
+            "another with --db FILE"
+        )
 
 
 def connect(

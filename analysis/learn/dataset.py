@@ -91,8 +91,7 @@ def blocks_of(kind: str, n_features: int, params: dict[str, Any]) -> tuple[Block
 
 
 def connect_read_only(db_path: Path) -> duckdb.DuckDBPyConnection:
-    if not db_path.is_file():
-        raise DatasetError(f"no index at {db_path}; make one with `knotlog index`")
+    database.require_index(db_path)
     return database.connect(db_path, read_only=True)
 
 

@@ -112,19 +112,18 @@ def _record(args: argparse.Namespace, config: RecordConfig, *, session: RaySessi
         tally,
         total_steps=steps,
         total_episodes=args.episodes,
+        max_steps=config.settings.max_steps,
         mode=args.progress,
         description="recording",
     )
 
     def on_step(index: int, result: StepResult) -> None:
         running[index].append(result)
-        tally.add(result)
-        progress.refresh()
+        progress.step(result)
 
     def on_done(done: EpisodeDone) -> None:
         results[done.index] = running.pop(done.index, [])
-        tally.episodes += 1
-        progress.refresh()
+        progress.episode_done(done.seed)
 
     try:
         with progress:
