@@ -36,12 +36,12 @@ def table_name(ddl: str) -> str:
 def command_tables() -> dict[str, str]:
     """The DDL of each table a command other than `index` adds, with what a row is."""
     from knotlog.analysis.evaluate.table import DDL as EVALUATIONS_DDL
-    from knotlog.analysis.features.store import FEATURES_DDL
+    from knotlog.analysis.features.vectors import FEATURES_DDL
     from knotlog.analysis.model.prediction import PREDICTIONS_DDL
 
     return {
         FEATURES_DDL: "one row per step and feature kind (knotlog features): the kind's "
-        "parameters and the vector",
+        "parameters and the vector, sparse or dense (dense_vector(...) expands it)",
         EVALUATIONS_DDL: "one row per reported number (knotlog evaluate): dataset and "
         "settings hashes, section, feature set, error and interval",
         PREDICTIONS_DDL: "one row per step and model (knotlog predict --db): the predicted "
