@@ -32,6 +32,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import duckdb
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -41,7 +42,7 @@ from bench import results
 from bench.results import row
 from bench.table import figures
 from knotlog.analysis.features import store
-from knotlog.analysis.features.vectors import FEATURES_SCHEMA
+from knotlog.analysis.features.vectors import FEATURES_DDL, FEATURES_SCHEMA
 from tests.index_support import arrow_rows
 
 REPO = Path(__file__).resolve().parents[1]
@@ -143,6 +144,23 @@ def write_rate(reference: pa.Table, index: Path) -> float:
         con.close()
 
 
+def table_size(rows: pa.Table, folder: Path) -> int:
+    """Bytes `rows` take as a `features` table on disk: a fresh database holding them,
+    checkpointed, less one holding the empty table (an index's own file grows by whole
+    blocks and reuses freed ones, so its growth says little)."""
+    sizes = []
+    for name, table in (("empty", rows.slice(0, 0)), ("full", rows)):
+        path = folder / f"{name}.duckdb"
+        con = duckdb.connect(str(path))
+        con.execute(FEATURES_DDL)
+        con.register("incoming", table.select(FEATURES_SCHEMA.names).cast(FEATURES_SCHEMA))
+        con.execute("INSERT INTO features SELECT * FROM incoming")
+        con.execute("CHECKPOINT")
+        con.close()
+        sizes.append(path.stat().st_size)
+    return sizes[1] - sizes[0]
+
+
 def prepare(source: Path | None, folder: Path, n_files: int) -> tuple[Path, int]:
     """The index of `n_files` copies of the source's episodes; its size in bytes."""
     if source is None:
@@ -163,7 +181,7 @@ class Measured:
     cases: list[Case]  # --kinds, each way at each CPU count
     overhead: tuple[Case, Case]  # OVERHEAD_KIND, local and Ray at 1
     vector_bytes: dict[str, float]  # kind -> bytes of its vector per step
-    table_bytes: int  # the features table's growth of the index file
+    table_bytes: int  # the features table's rows on disk (`table_size`)
     log_bytes: int
     write_s: float
 
@@ -178,7 +196,7 @@ def measure(args: argparse.Namespace) -> Measured:
             assert same_rows(features_table(case.db), reference), f"{case.name}: other rows"
         local, ray = (run_case(index, OVERHEAD_KIND, way, 1) for way in ("local", "ray"))
         write_s = write_rate(reference, index)
-        table_bytes = cases[0].db.stat().st_size - index.stat().st_size
+        table_bytes = table_size(reference, Path(tmp))
     stored = (  # positions int32, values float64
         pc.fill_null(pc.list_value_length(reference.column(name)), 0).to_numpy() * width
         for name, width in (("vector_indices", 4), ("vector_values", 8))

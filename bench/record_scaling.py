@@ -11,12 +11,18 @@ recording is driven as `knotlog record` drives it (`dispatch.record_scheduled` o
 `workers.Pool` or a `ray_workers.RayPool`), and all must give the same files.
 
 Per configuration: the time to the first finished episode (worker processes started, the
-simulator imported, one episode), the steady state (steps of the episodes finished after
-the first, over the time from the first to the last, summed over the passes) and the
-wall time. Then the speed-ups from 1 to 2, the scaling efficiency of Ray against local
-workers' (the ratio of the speed-ups, target >= 0.9) and Ray's overhead per task (its
-seconds per episode at 1 CPU less local's). Writes bench/results/record_scaling.json
-(`bench.results`; `--results DIR` writes there instead).
+simulator imported, one episode), the steady state and the wall time. The steady state
+is CPUs x steps / busy seconds over the episodes after each worker's first: an episode is
+busy from its start (`pool.start`) to its file written, so neither the workers' start-up
+nor the idle tail (one worker left recording the last episode) counts, and CPUs
+recording side by side slow each other's episodes as they would on a cluster's node.
+(Steps finished after the first episode over the time since, the estimate before, counts
+the second worker's first episode without its time: it read local workers' speed-up
+1 -> 2 as 2.19 on an idle 2-core machine.) Then the speed-ups from 1 to 2, the scaling
+efficiency of Ray against local workers' (the ratio of the speed-ups, target >= 0.9) and
+Ray's overhead per task (its busy seconds per episode at 1 CPU less local's). Writes
+bench/results/record_scaling.json (`bench.results`; `--results DIR` writes there
+instead).
 """
 
 from __future__ import annotations
@@ -49,22 +55,23 @@ RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0"}
 
 @dataclasses.dataclass(frozen=True)
 class Timing:
-    """One recording: when each episode finished (s from the start) and how many steps
-    it held, the wall time, a digest of the files, and (Ray) the instance's start-up."""
+    """One recording: each episode's start and finish (s from the start of the
+    recording) and steps, the wall time, a digest of the files, and (Ray) the instance's
+    start-up."""
 
     kind: str
     cpus: int
-    finished: list[tuple[float, int]]
+    episodes: list[tuple[float, float, int]]  # (started_s, finished_s, steps), by start
     wall_s: float
     digest: str
     start_up_s: float = 0.0  # Ray's: its instance started and checked, before the pool
 
     @property
     def steady(self) -> tuple[int, int, float]:
-        """(episodes, steps) finished after the first episode, and the seconds from the
-        first to the last: the steady state, once the workers have started."""
-        (first, _), *rest = sorted(self.finished)
-        return len(rest), sum(steps for _, steps in rest), rest[-1][0] - first if rest else 0.0
+        """(episodes, steps, busy seconds) of the episodes after each worker's first (the
+        first `cpus` started): the steady state, once the workers have started."""
+        rest = sorted(self.episodes)[self.cpus :]
+        return len(rest), sum(n for _, _, n in rest), sum(end - start for start, end, _ in rest)
 
 
 def _mean(values: list[float]) -> float:
@@ -85,11 +92,11 @@ class Configuration:
 
     @property
     def steps(self) -> int:
-        return sum(steps for t in self.passes for _, steps in t.finished)
+        return sum(steps for t in self.passes for _, _, steps in t.episodes)
 
     @property
     def first_s(self) -> float:
-        return _mean([min(f for f, _ in t.finished) for t in self.passes])
+        return _mean([min(end for _, end, _ in t.episodes) for t in self.passes])
 
     @property
     def wall_s(self) -> float:
@@ -101,11 +108,14 @@ class Configuration:
 
     @property
     def steady_steps_per_s(self) -> float:
+        """CPUs x steps / busy seconds of the episodes after each worker's first."""
         steady = [t.steady for t in self.passes]
-        return sum(steps for _, steps, _ in steady) / max(sum(s for _, _, s in steady), 1e-9)
+        busy_s = max(sum(s for _, _, s in steady), 1e-9)
+        return self.cpus * sum(steps for _, steps, _ in steady) / busy_s
 
     @property
     def steady_s_per_episode(self) -> float:
+        """Busy seconds per episode after each worker's first."""
         steady = [t.steady for t in self.passes]
         return sum(s for _, _, s in steady) / max(sum(n for n, _, _ in steady), 1)
 
@@ -117,20 +127,50 @@ def _digest(out: Path) -> str:
     return sha.hexdigest()
 
 
+class _Started:
+    """`pool` with the time each episode was started (s since `origin`): what the
+    dispatcher does is unchanged."""
+
+    def __init__(self, pool: Any, origin: float) -> None:
+        self.pool, self.origin, self.at = pool, origin, {}
+
+    def __enter__(self) -> _Started:
+        self.pool.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.pool.__exit__(*exc)
+
+    def has_room(self) -> bool:
+        return bool(self.pool.has_room())
+
+    def start(self, index: int) -> None:
+        self.at[index] = time.perf_counter() - self.origin
+        self.pool.start(index)
+
+    def running(self) -> bool:
+        return bool(self.pool.running())
+
+    def event(self) -> Any:
+        return self.pool.event()
+
+
 def _record(config: Any, pool: Any, *, kind: str, cpus: int, episodes: int) -> Timing:
     from knotlog.recorder.log.dispatch import record_scheduled
     from knotlog.recorder.log.schedule import Schedule
 
-    finished: list[tuple[float, int]] = []
+    done_at: list[tuple[int, float, int]] = []
     start = time.perf_counter()
+    timed = _Started(pool, start)
     record_scheduled(
         Schedule(steps=None, episodes=episodes),
-        pool,
+        timed,
         on_step=lambda index, result: None,
-        on_done=lambda done: finished.append((time.perf_counter() - start, done.steps)),
+        on_done=lambda d: done_at.append((d.index, time.perf_counter() - start, d.steps)),
     )
     wall = time.perf_counter() - start
-    return Timing(kind, cpus, finished, wall, _digest(config.out))
+    spans = sorted((timed.at[index], end, steps) for index, end, steps in done_at)
+    return Timing(kind, cpus, spans, wall, _digest(config.out))
 
 
 def drive(episodes: int, max_steps: int, passes: int, scratch: Path) -> list[dict[str, Any]]:
@@ -189,7 +229,7 @@ def measure(episodes: int, max_steps: int, passes: int) -> list[Configuration]:
         measured = json.loads(answer.read_text())
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-    timings = [Timing(**{**t, "finished": [tuple(f) for f in t["finished"]]}) for t in measured]
+    timings = [Timing(**{**t, "episodes": [tuple(e) for e in t["episodes"]]}) for t in measured]
     if len({t.digest for t in timings}) != 1:
         raise SystemExit("bench.record_scaling: the configurations recorded different files")
     return [
@@ -218,7 +258,7 @@ def result_rows(
             row(f"{t.label}, to the first episode", t.first_s, "s",
                 what="workers started, simulator imported, one episode"),
             row(f"{t.label}, steady state", t.steady_steps_per_s, "steps/s",
-                what="after the first episode"),
+                what="CPUs x steps / busy s, after each worker's first episode"),
             row(f"{t.label}, wall time", t.wall_s, "s", what="mean of the passes"),
         ]  # fmt: skip
     rows += [
