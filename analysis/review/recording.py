@@ -10,6 +10,9 @@ step): `world/rope/links` (Points3D), `world/rope/centreline` (LineStrips3D),
 (Transform3D) with `world/grippers/<g>/jaws` (Boxes3D: palm and fingers, green open, red
 closed), `world/trajectories/<g>` (LineStrips3D of the step's path, thick where closed) and
 `log` (TextLog, one entry per step); `/step` (TextDocument) is the current step's card.
+The scene cloud is coloured by height (`palette`). The per-step strip and the confidence
+plot are `/verdicts/...` and `/confidence/...` (`verdicts`), outside the root, so a
+replayed step's points stay when its root is cleared.
 """
 
 from __future__ import annotations
@@ -21,14 +24,15 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from knotlog.analysis.review import grippers, texts
+from knotlog.analysis.review import grippers, palette, texts, verdicts
 from knotlog.analysis.review.columns import Sender, within
 from knotlog.analysis.review.episode import Episode
 from knotlog.schemas.episode_columns import GRIPPERS
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
 CARD_PATH = "/step"
-ROPE_COLOUR, SCENE_COLOUR = (235, 170, 40), (140, 140, 150)
+ROPE_COLOUR = (235, 170, 40)
+SCENE_RADIUS_M = 0.0015
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,7 @@ def log_episode(
     rec: rr.RecordingStream, episode: Episode, *, key: int, predictions: texts.Predictions | None
 ) -> None:
     """The whole episode at its own times; the `step` timeline is the step index."""
+    verdicts.log_styles(rec, [(key, s) for s in episode.steps], predictions)
     _log(rec, episode, episode.steps, key=key, predictions=predictions, place=Placement())
 
 
@@ -57,7 +62,8 @@ def log_step(
     sequence: int,
 ) -> int:
     """One step under `/steps/ep<key>_s<step>`, played from `at_ns` on sim_time and
-    cleared when it ends; returns that end."""
+    cleared when it ends; returns that end. The strip's styles are the caller's to log,
+    once for all the steps (`verdicts.log_styles`)."""
     root = f"/steps/ep{key}_s{step.index}"
     placement = Placement(root, at_ns - step.start_time_ns, sequence, clear_at_end=True)
     _log(rec, episode, [step], key=key, predictions=predictions, place=placement)
@@ -90,6 +96,7 @@ def _log(
         first,
         rr.TextDocument.columns(text=cards, media_type=["text/markdown"] * len(steps)),
     )
+    verdicts.log_verdicts(steps, key=key, predictions=predictions, send=send)
     _camera(episode, starts, first, world, send)
 
     _rope(episode, steps, world, send)
@@ -97,7 +104,8 @@ def _log(
         (k, episode.clouds[s.index]) for k, s in enumerate(steps) if s.index in episode.clouds
     ]
     if clouds:
-        column = rr.Points3D.columns(positions=np.concatenate([c for _, (_, c) in clouds]))
+        positions = np.concatenate([c for _, (_, c) in clouds])
+        column = rr.Points3D.columns(positions=positions, colors=palette.height_colours(positions))
         send(
             f"{world}/scene",
             np.array([t for _, (t, _) in clouds], np.int64),
@@ -128,9 +136,8 @@ def _static(rec: rr.RecordingStream, world: str) -> None:
         rr.LineStrips3D.from_fields(radii=0.002, colors=ROPE_COLOUR),
         static=True,
     )
-    rec.log(
-        f"{world}/scene", rr.Points3D.from_fields(radii=0.0015, colors=SCENE_COLOUR), static=True
-    )
+    # No static colour for the cloud: a static one would override each point's height colour.
+    rec.log(f"{world}/scene", rr.Points3D.from_fields(radii=SCENE_RADIUS_M), static=True)
     for gripper in GRIPPERS:
         grippers.log_static(rec, f"{world}/grippers/{gripper}")
 

@@ -20,6 +20,7 @@ from knotlog.analysis.review import (
     selection,
     serving,
     texts,
+    verdicts,
 )
 from knotlog.analysis.review.blueprint import default_blueprint
 from knotlog.core.cli import PROG, warn
@@ -138,6 +139,7 @@ def _run_where(args: argparse.Namespace) -> int:
         )
         at_ns = 0
         with serving.stopped_on_error(served):
+            verdicts.log_styles(rec, [(s.key, s.step) for s in playlist], shown)
             for ordinal, s in enumerate(playlist):
                 at_ns = recording.log_step(
                     rec,
