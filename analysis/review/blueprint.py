@@ -23,7 +23,7 @@ from knotlog.analysis.review.verdicts import (
 EYE_TARGET_M = (0.05, -0.1, 0.0)
 EYE_POSITION_M = (0.05, -0.63, 0.53)  # 0.75 m from the target, 45 degrees up
 EYE_UP = (0.0, 0.0, 1.0)
-SCENE_BACKGROUND = (232, 232, 226)  # plain, and unlike the rope's orange and the cloud's blues
+SCENE_BACKGROUND = (226, 234, 216)  # plain pale sage: unlike the rope, the cloud and the UI greys
 
 
 def scene_view(*, playlist: bool = False) -> rrb.Spatial3DView:
