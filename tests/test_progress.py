@@ -1,6 +1,7 @@
 """What the progress bars and spinners on stderr show (`--progress always`, stderr
 captured): the time elapsed and left, `record`'s count of steps or episodes with the
-steps shown either way, and a spinner where a command prepares before its bar."""
+steps shown either way, a spinner where a command prepares before its bar, and one
+while `train`, `predict` and `review` work."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from knotlog_runner import knotlog
+from learn_support import synthetic_index
 from rich.progress import Progress
 
 from knotlog.core.progress import CountProgress, Status, TimeColumn
@@ -120,3 +122,40 @@ def test_features_shows_a_spinner_while_it_plans_then_its_bar(
     planning = [i for i, x in enumerate(lines) if "features: finding the steps of" in x]
     bar = [i for i, x in enumerate(lines) if re.match(r"features\b.*steps ·", x)]
     assert planning and bar and max(planning) < min(bar), lines
+
+
+def test_train_and_predict_show_a_spinner_while_they_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    db, model = tmp_path / "index.duckdb", tmp_path / "model.knotlog-model"
+    synthetic_index(db, "vfh")
+    monkeypatch.setenv("COLUMNS", "200")
+    train = ("train", "--db", str(db), "--features", "vfh", "--out", str(model), "--C", "1")
+    done = knotlog(capsys, *train, "--progress", "always")
+    assert done.code == 0, done.err
+    assert any(
+        re.search(rf"train: loading the vfh features of {re.escape(str(db))} and fitting · ", x)
+        for x in shown(done.err)
+    ), done.err
+    done = knotlog(capsys, "predict", str(model), "--db", str(db), "--progress", "always")
+    assert done.code == 0, done.err
+    assert any(
+        re.search(rf"predict: classifying the steps of {re.escape(str(db))} · \d+:\d\d elapsed", x)
+        for x in shown(done.err)
+    ), done.err
+    assert knotlog(capsys, *train, "--progress", "never").err == ""
+
+
+def test_review_shows_a_spinner_until_it_has_written_the_recording(
+    recorded_one_worker: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    episode = sorted(recorded_one_worker.glob("episode-*.mcap"))[0]
+    monkeypatch.setenv("COLUMNS", "300")
+    rrd = tmp_path / "episode.rrd"
+    done = knotlog(capsys, "review", str(episode), "--save", str(rrd), "--progress", "always")
+    assert done.code == 0, done.err
+    assert done.out.startswith(f"wrote {rrd}")
+    assert any(f"review: reading {episode} into a recording · " in x for x in shown(done.err))

@@ -13,6 +13,7 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pytest
 import rerun as rr
@@ -20,7 +21,7 @@ from knotlog_runner import knotlog, run_knotlog
 from mcap.reader import NonSeekingReader, make_reader
 from rerun.chunk import RrdReader
 
-from knotlog.analysis.review import episode, grippers, recording
+from knotlog.analysis.review import blueprint, episode, grippers, palette, recording
 from knotlog.analysis.review.texts import Prediction
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
@@ -116,7 +117,67 @@ def saved(episode_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_the_saved_recording_verifies_and_holds_every_entity(saved: Path) -> None:
     verify(saved)
-    assert read_rrd(saved).entities - {"/__properties"} == EPISODE_ENTITIES
+    entities = read_rrd(saved).entities - {"/__properties"}
+    plots = {e for e in entities if e.startswith(("/verdicts/", "/confidence/"))}
+    assert entities - plots == EPISODE_ENTITIES
+    assert "/verdicts/label/success" in plots or "/verdicts/label/failure" in plots
+
+
+def _scalars(path: Path) -> dict[str, list[tuple[int, float]]]:
+    """(sim_time, value) of every Scalars row, by entity."""
+    reader = RrdReader(path)
+    (store,) = reader.recordings()
+    out: dict[str, list[tuple[int, float]]] = defaultdict(list)
+    for chunk in reader.stream(store=store).to_chunks():
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names:
+            times = batch.column("sim_time").cast(pa.int64()).to_pylist()
+            for t, values in zip(times, batch.column("Scalars:scalars").to_pylist(), strict=True):
+                out[chunk.entity_path] += [(t, v) for v in values]
+    return out
+
+
+def test_the_strip_has_each_steps_attempted_primitive_and_label_at_its_start(
+    saved: Path, episode_file: Path
+) -> None:
+    points = _scalars(saved)
+    for step in plain_steps(episode_file):
+        label = "failure" if step.label == "failure" else "success"
+        at = step.start_time_ns
+        assert (at, 2.0) in points[f"/verdicts/attempted/{step.attempted}"]
+        assert (at, 1.0) in points[f"/verdicts/label/{label}"]
+    assert not any(e.startswith(("/verdicts/prediction", "/confidence")) for e in points)
+
+
+def test_the_scene_cloud_is_coloured_by_height_above_the_table(saved: Path) -> None:
+    reader = RrdReader(saved)
+    (store,) = reader.recordings()
+    heights, colours = [], []
+    for chunk in reader.stream(store=store).to_chunks():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/world/scene" and "Points3D:positions" in batch.schema.names:
+            for row in batch.column("Points3D:positions").to_pylist():
+                heights += [p[2] for p in row]
+            for row in batch.column("Points3D:colors").to_pylist():
+                colours += row
+    assert heights and len(colours) == len(heights)
+    low, high = colours[heights.index(min(heights))], colours[heights.index(max(heights))]
+    assert low != high  # packed RGBA: the lowest point darker blue, the highest paler
+    assert palette.height_colours(np.array([[0, 0, 0.0], [0, 0, 1.0]])).tolist() == [
+        list(palette.HEIGHT_RGB[0]),
+        list(palette.HEIGHT_RGB[-1]),
+    ]
+
+
+def test_the_default_blueprint_looks_at_the_table_from_a_set_eye_45_degrees_up() -> None:
+    eye, target = np.array(blueprint.EYE_POSITION_M), np.array(blueprint.EYE_TARGET_M)
+    assert abs(target[2]) < 1e-9  # on the table top
+    down = eye - target
+    assert np.degrees(np.arctan2(down[2], np.hypot(down[0], down[1]))) == pytest.approx(45, abs=2)
+    controls = blueprint.scene_view().properties["EyeControls3D"]
+    for field_, expected in (("position", eye), ("look_target", target)):
+        (logged,) = getattr(controls, field_).as_arrow_array().to_pylist()
+        assert np.allclose(logged, expected, atol=1e-6)
 
 
 def test_rope_and_gripper_rows_are_on_both_timelines_at_the_log_times(

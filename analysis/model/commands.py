@@ -15,6 +15,7 @@ from knotlog.analysis.commands import add_db_argument, add_format_argument, add_
 from knotlog.analysis.evaluate.settings import C_RANGE, MAX_SEED, EvaluationSettings
 from knotlog.core.cli import PROG, Command, Example, float_in, int_in, warn
 from knotlog.core.errors import KnotlogError
+from knotlog.core.progress import Status, add_progress_argument
 
 MODEL_SUFFIX = ".knotlog-model"
 _MODEL_DIR = str(Path(DEFAULT_DB).parent)  # where `knotlog train` writes by default
@@ -67,6 +68,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"the model file (default: <db folder>/model-<features>{MODEL_SUFFIX})",
     )
     add_solver_argument(parser)
+    add_progress_argument(parser)
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -79,7 +81,9 @@ def run_train(args: argparse.Namespace) -> int:
     out: Path = args.out or default_model_path(db_path, kind)
     if out.is_dir():  # found before the training, not after it
         raise KnotlogError(f"--out {out}: is a folder; give the model file's name")
-    trained = train(db_path, kind, args.C, EvaluationSettings(seed=args.seed, solver=args.solver))
+    settings = EvaluationSettings(seed=args.seed, solver=args.solver)
+    with Status(args.progress, f"train: loading the {kind} features of {db_path} and fitting"):
+        trained = train(db_path, kind, args.C, settings)
     model = trained.model
     digest = modelfile.save(model, out)
     selection = model.selection
@@ -126,6 +130,7 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
         f"predictions table (the default without EPISODEs: {DEFAULT_DB})",
     )
     add_format_argument(parser, summary="; with csv and json the summary goes to stderr")
+    add_progress_argument(parser)
 
 
 def run_predict(args: argparse.Namespace) -> int:
@@ -139,13 +144,15 @@ def run_predict(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     summary: list[str] = []
     if args.episodes:
-        found = [
-            p for path in args.episodes for p in prediction.predict_file(model, path, warn=warn)
-        ]
+        with Status(args.progress, f"predict: classifying the steps of {len(args.episodes)} files"):
+            found = [
+                p for path in args.episodes for p in prediction.predict_file(model, path, warn=warn)
+            ]
     else:
         db_path: Path = args.db or Path(DEFAULT_DB)
-        found = prediction.predict_index(model, db_path)
-        n_rows = prediction.write_predictions(db_path, model.sha256, found)
+        with Status(args.progress, f"predict: classifying the steps of {db_path}"):
+            found = prediction.predict_index(model, db_path)
+            n_rows = prediction.write_predictions(db_path, model.sha256, found)
         summary.append(
             f"index      {db_path}: {len(found)} predictions of model {model.sha256[:16]} "
             f"written ({n_rows} rows in predictions)"

@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from knotlog.core.cli import Command, Example, ip_address, port_number
+from knotlog.core.progress import add_progress_argument
 
 DEFAULT_DB = "logs/default/index.duckdb"
 GRPC_PORT, WEB_PORT = 9876, 9090
@@ -80,6 +81,7 @@ def add_review_arguments(parser: argparse.ArgumentParser) -> None:
         help="the address --serve listens on (default: 127.0.0.1, this machine only); "
         "0.0.0.0 or :: serves every host that can reach this one, with a warning",
     )
+    add_progress_argument(parser)
 
 
 def run_review(args: argparse.Namespace) -> int:

@@ -15,8 +15,8 @@ Rgb = tuple[int, int, int]
 # Height ramp: dark blue on the table, through teal, to pale cyan at HEIGHT_TOP_M and above
 # (a strand crossing over another lies 1-2 cm up, one lifted by a gripper higher still).
 HEIGHT_TOP_M = 0.03
-_HEIGHT_STOPS = np.array([0.0, 0.5, 1.0])
-_HEIGHT_RGB = np.array([(40, 50, 150), (30, 160, 170), (200, 245, 255)], np.float64)
+HEIGHT_STOPS = np.array([0.0, 0.5, 1.0])
+HEIGHT_RGB = np.array([(40, 50, 150), (30, 160, 170), (200, 245, 255)], np.float64)
 
 RIGHT, WRONG = (46, 160, 67), (214, 39, 40)  # a prediction against the true label
 FAILURE, SUCCESS = (148, 80, 200), (150, 150, 160)  # the true label: failed, or held
@@ -36,7 +36,7 @@ PRIMITIVE_RGB: tuple[Rgb, ...] = (
 def height_colours(points: NDArray[np.floating]) -> NDArray[np.uint8]:
     """(n, 3) RGB of points (n, 3) in the world frame (z up, the table at z = 0) by height."""
     t = np.clip(np.asarray(points, np.float64)[:, 2] / HEIGHT_TOP_M, 0.0, 1.0)
-    rgb = np.stack([np.interp(t, _HEIGHT_STOPS, _HEIGHT_RGB[:, c]) for c in range(3)], axis=1)
+    rgb = np.stack([np.interp(t, HEIGHT_STOPS, HEIGHT_RGB[:, c]) for c in range(3)], axis=1)
     return np.rint(rgb).astype(np.uint8)
 
 

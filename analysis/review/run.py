@@ -25,6 +25,7 @@ from knotlog.analysis.review import (
 from knotlog.analysis.review.blueprint import default_blueprint
 from knotlog.core.cli import PROG, warn
 from knotlog.core.errors import KnotlogError
+from knotlog.core.progress import Status
 from knotlog.core.terminal import printable
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 
@@ -62,12 +63,14 @@ def _sink(args: argparse.Namespace, default_path: Path) -> output.Sink | str:
 def run(args: argparse.Namespace) -> int:
     if (args.episode is None) == (args.where is None):
         return _usage("give one EPISODE file, or --where COND to select steps from the index")
-    if args.where is not None:
-        return _run_where(args)
-    return _run_episode(args)
+    what = args.where if args.where is not None else args.episode
+    with Status(args.progress, f"review: reading {what} into a recording") as waiting:
+        if args.where is not None:
+            return _run_where(args, waiting)
+        return _run_episode(args, waiting)
 
 
-def _run_episode(args: argparse.Namespace) -> int:
+def _run_episode(args: argparse.Namespace, waiting: Status) -> int:
     path: Path = args.episode
     sink = _sink(args, path.with_suffix(".rrd"))
     if isinstance(sink, str):
@@ -103,10 +106,10 @@ def _run_episode(args: argparse.Namespace) -> int:
             _deliver(rec, target)
     labels = {(key, s.index): s.label for s in ep.steps}
     summary = f"{_count(len(ep.steps), 'step')} of episode {ep.seed}" + _verdicts(shown, labels)
-    return _finish(rec, sink, served, summary)
+    return _finish(rec, sink, served, summary, waiting)
 
 
-def _run_where(args: argparse.Namespace) -> int:
+def _run_where(args: argparse.Namespace, waiting: Status) -> int:
     db: Path = args.db if args.db is not None else Path(DEFAULT_DB)
     sink = _sink(args, db.parent / PLAYLIST_NAME)
     if isinstance(sink, str):
@@ -156,7 +159,7 @@ def _run_where(args: argparse.Namespace) -> int:
         f"{_count(len(playlist), 'step')} of {_count(len({s.key for s in playlist}), 'episode')} "
         f"where {args.where}" + _verdicts(shown, labels)
     )
-    return _finish(rec, sink, served, summary)
+    return _finish(rec, sink, served, summary, waiting)
 
 
 @dataclass(frozen=True)
@@ -220,8 +223,13 @@ def _deliver(rec: rr.RecordingStream, sink: output.Sink) -> None:
 
 
 def _finish(
-    rec: rr.RecordingStream, sink: output.Sink, served: serving.Served | None, summary: str
+    rec: rr.RecordingStream,
+    sink: output.Sink,
+    served: serving.Served | None,
+    summary: str,
+    waiting: Status,
 ) -> int:
+    waiting.stop()  # before the summary, and before serving, which runs until Ctrl-C
     if served is not None:
         print(printable(summary), flush=True)
         return serving.serve_until_interrupted(rec, served)
