@@ -1,6 +1,6 @@
-"""The review's default blueprint in a real browser: `knotlog review EPISODE --serve` on
-127.0.0.1, rerun's web viewer loaded in headless Chromium (SwiftShader, WebGL2) driven over
-the DevTools protocol, and the screenshot's 3D view checked for the rope.
+"""The review's default blueprint in a real browser: `knotlog review EPISODE --model MODEL
+--serve` on 127.0.0.1, rerun's web viewer loaded in headless Chromium (SwiftShader, WebGL2)
+driven over the DevTools protocol, and the screenshot's 3D view checked for the rope.
 
 The 3D view is found by its plain background (`blueprint.SCENE_BACKGROUND`: the rows and
 columns mostly of that colour), and the rope
@@ -24,12 +24,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser_support import chromium, headless_page
+from index_support import copy_episodes
 from knotlog_runner import start_knotlog
 from numpy.typing import NDArray
 from PIL import Image  # matplotlib's dependency
 
 from knotlog.analysis.review.blueprint import SCENE_BACKGROUND
 from knotlog.analysis.review.recording import ROPE_COLOUR
+from knotlog.cli import main
 
 pytestmark = pytest.mark.slow
 STREAM_TIMEOUT_S = 120.0  # the viewer starts and the recording streams in 15-60 s here
@@ -83,11 +85,20 @@ def scene_view(png: bytes) -> SceneView | None:
 
 
 @pytest.fixture
-def served_review(recorded_one_worker: Path) -> Iterator[str]:
-    """`knotlog review EPISODE --serve` on free ports; the viewer's URL while it serves."""
-    episode = sorted(recorded_one_worker.glob("episode-*.mcap"))[0]
+def served_review(recorded_one_worker: Path, tmp_path: Path) -> Iterator[str]:
+    """`knotlog review EPISODE --model MODEL --serve` on free ports, MODEL trained on the
+    recording's trajectory features (the cheap ones), so the strip and the confidence plot
+    have predictions; the viewer's URL while it serves."""
+    logs = tmp_path / "logs"
+    copy_episodes(recorded_one_worker, logs)
+    db, model = logs / "index.duckdb", tmp_path / "traj.knotlog-model"
+    assert main(["index", str(logs), "--progress", "never"]) == 0
+    assert main(["features", "--db", str(db), "--kind", "traj", "--progress", "never"]) == 0
+    train = ["train", "--db", str(db), "--features", "traj", "--C", "1", "--out", str(model)]
+    assert main([*train, "--progress", "never"]) == 0
+    episode = sorted(logs.glob("episode-*.mcap"))[0]
     ports = ("--grpc-port", str(_free_port()), "--web-port", str(_free_port()))
-    process = start_knotlog("review", str(episode), "--serve", *ports)
+    process = start_knotlog("review", str(episode), "--model", str(model), "--serve", *ports)
     lines: queue.Queue[str] = queue.Queue()
     stdout = process.stdout
     assert stdout is not None

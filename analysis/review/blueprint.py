@@ -41,15 +41,18 @@ def scene_view(*, playlist: bool = False) -> rrb.Spatial3DView:
 
 def default_blueprint(*, playlist: bool = False) -> rrb.Blueprint:
     """`playlist`: the steps of `--where`, each under `/steps/...`, one after another."""
+    same_time_axis = rrb.TimeAxis(link="LinkToGlobal")  # the two plots pan and zoom together
     strip = rrb.TimeSeriesView(
         name="Steps: attempted, label, prediction (top to bottom)",
         origin=STRIP_PATH,
+        axis_x=same_time_axis,
         axis_y=rrb.ScalarAxis(range=(PREDICTION_ROW - 0.5, ATTEMPTED_ROW + 0.5), zoom_lock=True),
         plot_legend=rrb.PlotLegend("LeftTop", visible=True),
     )
     confidence = rrb.TimeSeriesView(
         name="Confidence of the prediction",
         origin=CONFIDENCE_PATH,
+        axis_x=same_time_axis,
         axis_y=rrb.ScalarAxis(range=(0.0, 1.05), zoom_lock=True),
         plot_legend=rrb.PlotLegend("LeftBottom", visible=True),
     )
