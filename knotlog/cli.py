@@ -89,6 +89,8 @@ def _parse_and_run(argv: list[str] | None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as e:  # usage errors (2), --help and --version (0)
         return e.code if isinstance(e.code, int) else int(e.code is not None)
+    # The command line as given, for what a command records of how it was run (a report).
+    args.command_line = (PROG, *(sys.argv[1:] if argv is None else argv))
     run: Callable[[argparse.Namespace], int] = args.run_command
     try:
         code = run(args)

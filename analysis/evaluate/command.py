@@ -40,7 +40,7 @@ def run_evaluate(args: argparse.Namespace, *, waiting: Status) -> int:
             result = evaluate(data, settings, progress=args.progress, ray=session)
     out_dir: Path = args.out or db_path.parent / "report"
     with Status(args.progress, f"evaluate: writing the report into {out_dir}"):
-        md_path, json_path = report.write(result, out_dir)
+        md_path, json_path = report.write(result, out_dir, command=args.command_line)
         n_rows = table.write(result, db_path)
     lines = [f"{result.n_steps} steps, {result.n_episodes} episodes, seed {settings.seed}", ""]
     if result.paper:

@@ -1,4 +1,5 @@
-"""The report's figures, as PNG files (matplotlib, no display needed)."""
+"""The report's figures, as PNG files (matplotlib, no display needed). `colour` is the
+one colour of each feature set, in every figure."""
 
 from __future__ import annotations
 
@@ -18,6 +19,17 @@ from knotlog.core import output_files
 
 PNG_METADATA = {"Software": None}  # no version stamp: same numbers give the same bytes
 DPI = 110
+# One colour per feature set, by its place among the kinds (matplotlib's tab10 cycle),
+# so a set has the same colour in every figure of every report.
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+METHOD_STYLES = {"supervised": "-", "self_training": "--", "label_spreading": ":"}
+
+
+def colour(feature_set: str) -> str:
+    """The colour feature set `feature_set` has in every figure."""
+    kinds = feature_kinds.names()
+    place = kinds.index(feature_set) if feature_set in kinds else len(kinds)
+    return PALETTE[place % len(PALETTE)]
 
 
 def _save(figure: Figure, path: Path) -> None:
@@ -37,13 +49,15 @@ def confusion(result: NestedResult, path: Path) -> None:
     axes.imshow(shares, cmap="Blues", vmin=0.0, vmax=1.0)
     for i in range(n):
         for j in range(n):
-            colour = "white" if shares[i, j] > 0.6 else "black"
-            axes.text(j, i, f"{int(counts[i, j])}", ha="center", va="center", color=colour)
+            ink = "white" if shares[i, j] > 0.6 else "black"
+            axes.text(j, i, f"{int(counts[i, j])}", ha="center", va="center", color=ink)
     axes.set_xticks(range(n), result.classes, rotation=45, ha="right")
     axes.set_yticks(range(n), result.classes)
     axes.set_xlabel("predicted")
     axes.set_ylabel("true label")
-    axes.set_title(f"{feature_kinds.title(result.feature_set)} (nested CV)")
+    axes.set_title(
+        f"{feature_kinds.title(result.feature_set)} (nested CV)", color=colour(result.feature_set)
+    )
     _save(figure, path)
 
 
@@ -54,11 +68,11 @@ def curves(
     for curve in lines:
         name = feature_kinds.title(curve.feature_set)
         label = name if curve.method == "supervised" else f"{name}, {curve.method}"
-        style = {"supervised": "-", "self_training": "--", "label_spreading": ":"}[curve.method]
         error = 100 * np.asarray(curve.error)
         spread = 100 * np.asarray(curve.std)
-        axes.plot(curve.x, error, style, marker="o", label=label)
-        axes.fill_between(curve.x, error - spread, error + spread, alpha=0.12)
+        tint = colour(curve.feature_set)
+        axes.plot(curve.x, error, METHOD_STYLES[curve.method], marker="o", label=label, color=tint)
+        axes.fill_between(curve.x, error - spread, error + spread, alpha=0.12, color=tint)
     if max_category is not None:
         axes.axhline(100 * max_category, color="grey", lw=1, label="max category")
     axes.set_xlabel(xlabel)

@@ -1,18 +1,24 @@
-"""report.json and report.md from an `Evaluation`. Nothing in either depends on the time
-or the machine, so the same seed and settings give the same files."""
+"""report.json, report.md and report.html from an `Evaluation`. Nothing in them depends
+on the time or the machine, so the same seed and settings give the same files (report.json
+holds the command line as given; report.md and report.html leave out the options that
+change no number)."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
 from knotlog.analysis import feature_kinds
-from knotlog.analysis.evaluate import plots
+from knotlog.analysis.evaluate import html_page, plots
 from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.evaluate.paper import trial_name
+from knotlog.analysis.evaluate.provenance import Provenance, read_lock
 from knotlog.analysis.evaluate.settings import PAPER_TABLE_1
+from knotlog.analysis.evaluate.table import settings_hash
 from knotlog.core import output_files
 
 PACKAGES = ("knotlog", "scikit-learn", "numpy", "scipy")
@@ -43,6 +49,7 @@ def as_json(result: Evaluation) -> dict[str, Any]:
                 "test_size": row.test_size,
                 "max_category": row.max_category,
                 **row.errors,
+                "hard_margin": list(row.hard_margin),
             }
             for row in result.paper
         ],
@@ -55,10 +62,6 @@ def as_json(result: Evaluation) -> dict[str, Any]:
             "curves": [asdict(c) for c in result.semi_supervised],
         },
     }
-
-
-def trial_name(protocol: str, C: float) -> str:
-    return f"90-10% CV; C = {C:g}" if protocol == "90-10" else f"LOOCV; C = {C:g}"
 
 
 def table_1(result: Evaluation, *, with_paper: bool) -> list[str]:
@@ -83,45 +86,81 @@ def _pct(fraction: float) -> str:
     return f"{100 * fraction:.1f}%"
 
 
-def write(result: Evaluation, out_dir: Path) -> tuple[Path, Path]:
-    """report.json, report.md and its PNG figures in `out_dir`, each written to a
-    temporary name and renamed, so a crash never leaves a half-written report."""
+def write(
+    result: Evaluation, out_dir: Path, *, command: tuple[str, ...] = ("knotlog", "evaluate")
+) -> tuple[Path, Path]:
+    """report.json, report.md, report.html and the PNG figures in `out_dir`, each written
+    to a temporary name and renamed, so a crash never leaves a half-written report.
+    `command`: the command line as given, the program named `knotlog`."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    figures = _figures(result, out_dir)
+    figures: dict[str, str] = {}
+    for draw in FIGURES:
+        figures.update(draw(result, out_dir))
+    origin = Provenance(
+        version=software()["knotlog"],
+        lock=read_lock(),
+        command=command,
+        dataset_hash=result.dataset_hash,
+        settings_hash=settings_hash(result),
+    )
     json_path, md_path = out_dir / "report.json", out_dir / "report.md"
-    output_files.write_text(json_path, json.dumps(as_json(result), indent=2) + "\n")
-    output_files.write_text(md_path, "\n".join(markdown(result, figures)) + "\n")
+    document = as_json(result)
+    document["provenance"] = asdict(origin)
+    output_files.write_text(json_path, json.dumps(document, indent=2) + "\n")
+    lines = markdown(result, figures, provenance=origin)
+    output_files.write_text(md_path, "\n".join(lines) + "\n")
+    output_files.write_text(out_dir / "report.html", html_page.page(lines, out_dir))
     return md_path, json_path
 
 
-def _figures(result: Evaluation, out_dir: Path) -> dict[str, str]:
-    names: dict[str, str] = {}
+def _confusions(result: Evaluation, out_dir: Path) -> dict[str, str]:
+    names = {}
     for name, nested in result.nested.items():
         names[f"confusion_{name}"] = f"confusion-{name}.png"
         plots.confusion(nested, out_dir / names[f"confusion_{name}"])
-    majority = next(iter(result.nested.values())).max_category if result.nested else None
-    if result.learning:
-        names["learning"] = "learning-curve.png"
-        plots.curves(
-            result.learning,
-            out_dir / names["learning"],
-            xlabel="training steps",
-            title="Learning curve (nested C search)",
-            max_category=majority,
-        )
-    if result.semi_supervised:
-        names["semi"] = "semi-supervised.png"
-        plots.curves(
-            result.semi_supervised,
-            out_dir / names["semi"],
-            xlabel="share of training steps labelled",
-            title="Semi-supervised",
-            max_category=majority,
-        )
     return names
 
 
-def markdown(result: Evaluation, figures: dict[str, str]) -> list[str]:
+def _majority(result: Evaluation) -> float | None:
+    return next(iter(result.nested.values())).max_category if result.nested else None
+
+
+def _learning(result: Evaluation, out_dir: Path) -> dict[str, str]:
+    if not result.learning:
+        return {}
+    plots.curves(
+        result.learning,
+        out_dir / "learning-curve.png",
+        xlabel="training steps",
+        title="Learning curve (nested C search)",
+        max_category=_majority(result),
+    )
+    return {"learning": "learning-curve.png"}
+
+
+def _semi(result: Evaluation, out_dir: Path) -> dict[str, str]:
+    if not result.semi_supervised:
+        return {}
+    plots.curves(
+        result.semi_supervised,
+        out_dir / "semi-supervised.png",
+        xlabel="share of training steps labelled",
+        title="Semi-supervised",
+        max_category=_majority(result),
+    )
+    return {"semi": "semi-supervised.png"}
+
+
+# Every figure of the report, in one list: each draws its PNG files into the report's
+# folder and returns them by the key the sections refer to them by.
+FIGURES: tuple[Callable[[Evaluation, Path], dict[str, str]], ...] = (
+    _confusions,
+    _learning,
+    _semi,
+)
+
+
+def markdown(result: Evaluation, figures: dict[str, str], *, provenance: Provenance) -> list[str]:
     from knotlog.analysis.evaluate.sections import body
 
-    return body(result, figures, table_1(result, with_paper=True))
+    return body(result, figures, table_1(result, with_paper=True), provenance=provenance)
