@@ -223,7 +223,8 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
         "--out",
         type=Path,
         metavar="DIR",
-        help="where report.md, report.json and the figures go (default: <db folder>/report)",
+        help="where report.md, report.html, report.json and the figures go "
+        "(default: <db folder>/report)",
     )
     parser.add_argument(
         "--seed",

@@ -29,7 +29,7 @@ def evaluate(capsys: pytest.CaptureFixture[str], db: Path, out: Path, *extra: st
     return knotlog(capsys, "evaluate", "--db", str(db), "--out", str(out), *FAST, *extra)
 
 
-def test_evaluate_writes_table_1_first_then_the_nested_estimates(
+def test_evaluate_writes_the_summary_and_table_1_first_then_the_nested_estimates(
     index: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     done = evaluate(capsys, index, tmp_path, "--features", "tsc,vfh,traj")
@@ -39,7 +39,7 @@ def test_evaluate_writes_table_1_first_then_the_nested_estimates(
     assert "tsc - vfh:" in done.out
     markdown = (tmp_path / "report.md").read_text()
     sections = [line for line in markdown.splitlines() if line.startswith("## ")]
-    assert sections[0] == "## Table 1, reproduced (the paper's protocol)"
+    assert sections[:2] == ["## Summary", "## Table 1, reproduced (the paper's protocol)"]
     assert "## Nested cross-validation" in sections and "## Method" in sections
     for figure in (
         "confusion-tsc.png",
@@ -81,8 +81,13 @@ def test_the_same_seed_gives_the_same_report_whatever_the_workers(
     assert evaluate(capsys, index, one, "--features", "traj").code == 0
     assert evaluate(capsys, index, two, "--features", "traj", "--workers", "2").code == 0
     assert evaluate(capsys, index, other, "--features", "traj", "--seed", "7").code == 0
-    for name in ("report.json", "report.md", "confusion-traj.png"):
+    for name in ("report.md", "report.html", "confusion-traj.png"):
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+    # report.json holds the command as given: only its --workers and --out words differ.
+    reports = [json.loads((run / "report.json").read_text()) for run in (one, two)]
+    commands = [report["provenance"].pop("command") for report in reports]
+    assert reports[0] == reports[1]
+    assert [w for w in commands[1] if w not in commands[0]] == [str(two), "--workers", "2"]
     assert (one / "report.json").read_text() != (other / "report.json").read_text()
 
 

@@ -62,6 +62,7 @@ def run_evaluate(args: argparse.Namespace, *, waiting: Status) -> int:
         lines.append("")
     lines += [
         f"report      {md_path}",
+        f"html        {md_path.with_suffix('.html')}",
         f"json        {json_path}",
         f"index       {db_path}: {n_rows} evaluations rows",
         f"time        {time.perf_counter() - started:.1f} s ("

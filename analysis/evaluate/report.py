@@ -14,6 +14,7 @@ from typing import Any
 
 from knotlog.analysis import feature_kinds
 from knotlog.analysis.evaluate import html_page, plots
+from knotlog.analysis.evaluate.curves import Curve
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.evaluate.paper import trial_name
 from knotlog.analysis.evaluate.provenance import Provenance, read_lock
@@ -126,29 +127,26 @@ def _majority(result: Evaluation) -> float | None:
 
 
 def _learning(result: Evaluation, out_dir: Path) -> dict[str, str]:
-    if not result.learning:
-        return {}
-    plots.curves(
-        result.learning,
-        out_dir / "learning-curve.png",
-        xlabel="training steps",
-        title="Learning curve (nested C search)",
-        max_category=_majority(result),
-    )
-    return {"learning": "learning-curve.png"}
+    return _curves(
+        result, result.learning, out_dir / "learning-curve.png", key="learning",
+        xlabel="training steps", title="Learning curve (nested C search)",
+    )  # fmt: skip
 
 
 def _semi(result: Evaluation, out_dir: Path) -> dict[str, str]:
-    if not result.semi_supervised:
+    return _curves(
+        result, result.semi_supervised, out_dir / "semi-supervised.png", key="semi",
+        xlabel="share of training steps labelled", title="Semi-supervised",
+    )  # fmt: skip
+
+
+def _curves(
+    result: Evaluation, curves: list[Curve], path: Path, *, key: str, xlabel: str, title: str
+) -> dict[str, str]:
+    if not curves:
         return {}
-    plots.curves(
-        result.semi_supervised,
-        out_dir / "semi-supervised.png",
-        xlabel="share of training steps labelled",
-        title="Semi-supervised",
-        max_category=_majority(result),
-    )
-    return {"semi": "semi-supervised.png"}
+    plots.curves(curves, path, xlabel=xlabel, title=title, max_category=_majority(result))
+    return {key: path.name}
 
 
 # Every figure of the report, in one list: each draws its PNG files into the report's

@@ -213,14 +213,21 @@ def _curves(result: Evaluation, figures: dict[str, str], captions: Captions) -> 
     return lines
 
 
+def _headed_table(
+    captions: Captions, heading: str, caption: str, columns: tuple[str, ...]
+) -> list[str]:
+    """A section's heading, then its table's caption, header and separator."""
+    header = "| " + " | ".join(columns) + " |"
+    return [f"## {heading}", "", *captions.table(caption), header, "|" + "---|" * len(columns)]
+
+
 def _classes(result: Evaluation, captions: Captions) -> list[str]:
-    lines = [
-        "## Dataset",
-        "",
-        *captions.table("Steps of each label in the dataset (each step counted once)."),
-        "| label | steps | share |",
-        "|---|---|---|",
-    ]
+    lines = _headed_table(
+        captions,
+        "Dataset",
+        "Steps of each label in the dataset (each step counted once).",
+        ("label", "steps", "share"),
+    )
     for label, n in sorted(result.class_counts.items(), key=lambda kv: (kv[0] == "failure", kv[0])):
         lines.append(f"| {label} | {n} | {_pct(n / result.n_steps)} |")
     lines.append("")
@@ -228,13 +235,12 @@ def _classes(result: Evaluation, captions: Captions) -> list[str]:
 
 
 def _features(result: Evaluation, captions: Captions) -> list[str]:
-    lines = [
-        "## Feature sets",
-        "",
-        *captions.table("The feature sets: values per step and their parameters' hash."),
-        "| feature set | values | parameters (hash) |",
-        "|---|---|---|",
-    ]
+    lines = _headed_table(
+        captions,
+        "Feature sets",
+        "The feature sets: values per step and their parameters' hash.",
+        ("feature set", "values", "parameters (hash)"),
+    )
     for name, f in result.feature_params.items():
         lines.append(
             f"| {_title(name)} (`{name}`) | {f['n_features']} | `{f['params_hash'][:12]}` |"
