@@ -22,7 +22,8 @@ DPI = 110
 # One colour per feature set, by its place among the kinds (matplotlib's tab10 cycle),
 # so a set has the same colour in every figure of every report.
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
-METHOD_STYLES = {"supervised": "-", "self_training": "--", "label_spreading": ":"}
+# A method by its line and marker (the colour is the feature set's).
+METHOD_STYLES = {"supervised": "-o", "self_training": "--s", "label_spreading": ":^"}
 
 
 def colour(feature_set: str) -> str:
@@ -71,7 +72,7 @@ def curves(
         error = 100 * np.asarray(curve.error)
         spread = 100 * np.asarray(curve.std)
         tint = colour(curve.feature_set)
-        axes.plot(curve.x, error, METHOD_STYLES[curve.method], marker="o", label=label, color=tint)
+        axes.plot(curve.x, error, METHOD_STYLES[curve.method], label=label, color=tint)
         axes.fill_between(curve.x, error - spread, error + spread, alpha=0.12, color=tint)
     if max_category is not None:
         axes.axhline(100 * max_category, color="grey", lw=1, label="max category")

@@ -193,9 +193,9 @@ def _curves(result: Evaluation, figures: dict[str, str], captions: Captions) -> 
             *captions.figure(
                 figures["semi"],
                 f"Semi-supervised: mean test error over {s.semi_splits} stratified 80-20 "
-                "splits against the share of training steps labelled; line style: the "
-                "method; the shaded band is plus or minus one standard deviation of the "
-                f"error over those {s.semi_splits} splits.",
+                "splits against the share of training steps labelled; colour: the feature "
+                "set, line style and marker: the method; the shaded band is plus or minus "
+                f"one standard deviation of the error over those {s.semi_splits} splits.",
             ),
         ]
         shares = result.semi_supervised[0].x
