@@ -5,7 +5,6 @@ gives, byte for byte, figures and curves too; without `--ray`, nothing imports R
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -40,12 +39,11 @@ def test_evaluate_on_ray_writes_the_report_and_curves_of_one_local_worker(
 ) -> None:
     db = tmp_path / "index.duckdb"
     synthetic_index(db, "vfh", n_steps=24, seed=3, noise=3.0)  # errors between 0 and 1
-    shutil.copy(db, tmp_path / "ray.duckdb")
     local = knotlog(capsys, "evaluate", "--db", str(db), "--out", str(tmp_path / "local"), *OPTIONS)
     assert local.code == 0, local.err
     with LoopbackNamespace() as namespace:
         done = namespace.run(
-            sys.executable, "-c", COUNTING_TASKS, "evaluate", "--db", str(tmp_path / "ray.duckdb"),
+            sys.executable, "-c", COUNTING_TASKS, "evaluate", "--db", str(db),
             "--out", str(tmp_path / "ray"), *OPTIONS, "--ray",
         )  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -61,7 +59,15 @@ def test_evaluate_on_ray_writes_the_report_and_curves_of_one_local_worker(
     assert {"learning-curve.png", "semi-supervised.png", "confusion-vfh.png"} <= set(names)
     assert sorted(path.name for path in (tmp_path / "ray").iterdir()) == names
     for name in names:
-        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
+        if name != "report.json":
+            assert (tmp_path / "ray" / name).read_bytes() == (
+                tmp_path / "local" / name
+            ).read_bytes()
+    # report.json holds the command as given: only its --out folder and --ray differ.
+    reports = [json.loads((tmp_path / run / "report.json").read_text()) for run in ("local", "ray")]
+    commands = [r["provenance"].pop("command") for r in reports]
+    assert reports[0] == reports[1]
+    assert [w for w in commands[1] if w not in commands[0]] == [str(tmp_path / "ray"), "--ray"]
 
 
 def test_evaluate_without_ray_does_not_import_it(tmp_path: Path) -> None:
