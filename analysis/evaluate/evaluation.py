@@ -7,11 +7,13 @@ import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from knotlog.analysis.evaluate import controls, curves, nested, paper
+from knotlog.analysis.evaluate import controls, curves, nested, out_of_fold, paper
 from knotlog.analysis.evaluate.controls import PermutationResult
 from knotlog.analysis.evaluate.curves import Curve
+from knotlog.analysis.evaluate.failure_detection import FeatureSetDetection, detect
 from knotlog.analysis.evaluate.fits import Runner, quiet
 from knotlog.analysis.evaluate.nested import NestedResult, PairedTest
+from knotlog.analysis.evaluate.out_of_fold import OutOfFold
 from knotlog.analysis.evaluate.paper import PaperRow
 from knotlog.analysis.evaluate.prepared import prepare
 from knotlog.analysis.evaluate.settings import EvaluationSettings
@@ -41,6 +43,10 @@ class Evaluation:
     semi_C: dict[str, float] = field(default_factory=dict)
     solvers: dict[str, str] = field(default_factory=dict)  # section -> solver that fitted it
     seconds: dict[str, float] = field(default_factory=dict)  # per section; not reported
+    # The nested cross-validation's per-step predictions, per feature set (the index's
+    # `oof_predictions` rows; the report's failure detection is computed from them).
+    out_of_fold: dict[str, OutOfFold] = field(default_factory=dict)
+    failure_detection: dict[str, FeatureSetDetection] = field(default_factory=dict)
 
 
 def curve_sets(settings: EvaluationSettings) -> tuple[str, ...]:
@@ -117,7 +123,13 @@ def evaluate(
             sets = prepared[result.solvers["nested"]]
             splits = nested.outer_splits(y, settings, settings.outer_repeats)
             for name, data in sets.items():
-                result.nested[name] = nested.run_one(data, y, splits, settings, run)
+                folds = nested.run_folds(data, y, splits, settings, run, calibrated=True)
+                result.nested[name] = nested.summarise(name, y, splits, folds)
+                predictions = [f.predictions for f in folds if f.predictions is not None]
+                result.out_of_fold[name] = out_of_fold.collect(
+                    name, predictions, dataset, settings.outer_folds
+                )
+                result.failure_detection[name] = detect(result.out_of_fold[name])
             share = len(splits[0][1]) / len(y)
             if "tsc" in result.nested and "vfh" in result.nested:
                 result.paired.append(

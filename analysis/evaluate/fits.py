@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
+from sklearn.base import clone
+from sklearn.metrics import get_scorer
 from sklearn.model_selection import cross_validate
 
 if TYPE_CHECKING:
@@ -62,6 +64,37 @@ class Runner:
             self.advance()
         return results
 
+    def map_parallel(
+        self, fn: Callable[..., R], shared: Sequence[Any], inputs: Sequence[Sequence[Any]]
+    ) -> list[R]:
+        """As `map`, with `workers` local processes (scikit-learn's joblib, as
+        `cross_folds` runs them) a chunk of `CHUNK` inputs at a time."""
+        if self.ray is not None or self.workers <= 1:
+            return self.map(fn, shared, inputs)
+        from sklearn.utils.parallel import Parallel, delayed
+
+        results: list[R] = []
+        with Parallel(n_jobs=self.workers) as parallel:
+            for first in range(0, len(inputs), CHUNK):
+                chunk = inputs[first : first + CHUNK]
+                results += parallel(delayed(fn)(*shared, *each) for each in chunk)
+                self.advance(len(chunk))
+        return results
+
+
+def fit_fold(
+    estimator: Any,
+    X: Any,
+    y: NDArray[Any],
+    keep: bool,
+    split: Split,
+) -> tuple[float, Any]:
+    """One split: the test part's accuracy, and the fitted estimator when `keep`."""
+    train, test = split
+    fitted = clone(estimator).fit(X[train], y[train])
+    score = float(get_scorer("accuracy")(fitted, X[test], y[test]))
+    return score, fitted if keep else None
+
 
 def cross_folds(
     estimator: Any,
@@ -70,16 +103,13 @@ def cross_folds(
     splits: Sequence[Split],
     *,
     run: Runner,
-    estimators: bool = False,
 ) -> Iterator[dict[str, Any]]:
-    """Per split: its `error` on the test part, with `estimator` and `test` indices when
-    `estimators`; in split order. `X`: an array or a CSR matrix."""
+    """Per split: its `error` on the test part and its `test` indices, in split order.
+    `X`: an array or a CSR matrix."""
     if run.ray is not None:
         from knotlog.analysis.evaluate import ray_folds
 
-        yield from ray_folds.cross_folds(
-            estimator, X, y, splits, session=run.ray, bar=run.bar, estimators=estimators
-        )
+        yield from ray_folds.cross_folds(estimator, X, y, splits, session=run.ray, bar=run.bar)
         return
     workers = run.workers
     for first in range(0, len(splits), CHUNK):
@@ -91,14 +121,10 @@ def cross_folds(
             cv=list(chunk),
             scoring="accuracy",
             n_jobs=workers if workers > 1 else None,
-            return_estimator=estimators,
             error_score="raise",
         )
         for i, score in enumerate(out["test_score"]):
-            row: dict[str, Any] = {"error": 1.0 - float(score), "test": chunk[i][1]}
-            if estimators:
-                row["estimator"] = out["estimator"][i]
-            yield row
+            yield {"error": 1.0 - float(score), "test": chunk[i][1]}
         run.advance(len(chunk))
 
 

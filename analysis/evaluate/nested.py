@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,7 +20,8 @@ from sklearn.metrics import confusion_matrix, precision_recall_fscore_support
 from sklearn.model_selection import RepeatedStratifiedKFold, StratifiedKFold
 from sklearn.pipeline import Pipeline
 
-from knotlog.analysis.evaluate.fits import Runner, Split, cross_folds
+from knotlog.analysis.evaluate.fits import Runner, Split, fit_fold
+from knotlog.analysis.evaluate.out_of_fold import FoldPredictions, fold_probabilities
 from knotlog.analysis.evaluate.prepared import Prepared, majority_error, svm
 from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn.search import GramGridSearch, LinearGridSearch
@@ -112,35 +114,79 @@ def n_fits(settings: EvaluationSettings, n_sets: int) -> int:
     return n_sets * settings.outer_folds * settings.outer_repeats
 
 
-def run_one(
+@dataclass(frozen=True)
+class Fold:
+    """One outer fold as its task gives it back: the test part's error, the C the inner
+    search chose, the test steps' predicted labels and, when asked, their predictions
+    with calibrated probabilities."""
+
+    error: float
+    test: NDArray[np.intp]
+    C: float
+    predicted: NDArray[Any]
+    predictions: FoldPredictions | None
+
+
+@dataclass(frozen=True)
+class FoldTask:
+    """What every outer fold's task shares: the grid search, the data and the settings."""
+
+    estimator: Any
+    data: Prepared
+    y: NDArray[np.str_]
+    settings: EvaluationSettings
+    calibrated: bool
+
+
+def nested_fold(task: FoldTask, split: Split) -> Fold:
+    """One outer fold (a task of `Runner.map_parallel`): the grid search fitted on the
+    training part and scored on the test part as `cross_validate` scores it."""
+    data, y, settings = task.data, task.y, task.settings
+    score, fitted = fit_fold(task.estimator, data.X, y, True, split)
+    train, test = split
+    C = float(fitted.best_params_["svm__C"])
+    predicted = fitted.predict(data.X[test])
+    predictions = None
+    if task.calibrated:
+        folds = inner_folds(y[train], settings)
+        probabilities = fold_probabilities(
+            fitted, data, y, split, C=C, folds=folds, settings=settings
+        )
+        predictions = FoldPredictions(test, predicted, probabilities)
+    return Fold(1.0 - score, test, C, predicted, predictions)
+
+
+def run_folds(
     data: Prepared,
     y: NDArray[np.str_],
     splits: list[Split],
     settings: EvaluationSettings,
     run: Runner,
+    *,
+    calibrated: bool = False,
+) -> list[Fold]:
+    """Every outer fold of `splits`, in their order; with `calibrated`, each with its
+    test steps' calibrated predictions (`knotlog.analysis.evaluate.out_of_fold`)."""
+    task = FoldTask(grid_search(data, settings), data, y, settings, calibrated)
+    return run.map_parallel(nested_fold, (task,), [(s,) for s in splits])
+
+
+def summarise(
+    name: str, y: NDArray[np.str_], splits: list[Split], folds: list[Fold]
 ) -> NestedResult:
-    folds = list(
-        cross_folds(
-            grid_search(data, settings),
-            data.X,
-            y,
-            splits,
-            run=run,
-            estimators=True,
-        )
-    )
-    errors = np.array([f["error"] for f in folds])
+    """The nested estimate of feature set `name` from its outer folds."""
+    errors = np.array([f.error for f in folds])
     test_share = len(splits[0][1]) / len(y)
     interval = corrected_interval(errors, test_share)
     classes = sorted(set(y.tolist()))
-    truth = np.concatenate([y[f["test"]] for f in folds])
-    predicted = np.concatenate([f["estimator"].predict(data.X[f["test"]]) for f in folds])
+    truth = np.concatenate([y[f.test] for f in folds])
+    predicted = np.concatenate([f.predicted for f in folds])
     precision, recall, _, _ = precision_recall_fscore_support(
         truth, predicted, labels=classes, zero_division=0.0
     )
-    chosen = Counter(f"{f['estimator'].best_params_['svm__C']:g}" for f in folds)
+    chosen = Counter(f"{f.C:g}" for f in folds)
     return NestedResult(
-        feature_set=data.name,
+        feature_set=name,
         error=interval.mean,
         ci_low=max(interval.low, 0.0),
         ci_high=min(interval.high, 1.0),
@@ -152,6 +198,16 @@ def run_one(
         precision={c: float(p) for c, p in zip(classes, precision, strict=True)},
         recall={c: float(r) for c, r in zip(classes, recall, strict=True)},
     )
+
+
+def run_one(
+    data: Prepared,
+    y: NDArray[np.str_],
+    splits: list[Split],
+    settings: EvaluationSettings,
+    run: Runner,
+) -> NestedResult:
+    return summarise(data.name, y, splits, run_folds(data, y, splits, settings, run))
 
 
 def paired(a: NestedResult, b: NestedResult, test_share: float) -> PairedTest:

@@ -33,7 +33,8 @@ def colour(feature_set: str) -> str:
     return PALETTE[place % len(PALETTE)]
 
 
-def _save(figure: Figure, path: Path) -> None:
+def save_png(figure: Figure, path: Path) -> None:
+    """`figure` laid out, written to `path` as a PNG of reproducible bytes, then closed."""
     figure.tight_layout()
     try:
         with output_files.writing(path) as temporary:
@@ -59,7 +60,7 @@ def confusion(result: NestedResult, path: Path) -> None:
     axes.set_title(
         f"{feature_kinds.title(result.feature_set)} (nested CV)", color=colour(result.feature_set)
     )
-    _save(figure, path)
+    save_png(figure, path)
 
 
 def curves(
@@ -82,4 +83,4 @@ def curves(
     axes.set_ylim(bottom=0)
     axes.grid(alpha=0.3)
     axes.legend(fontsize=7)
-    _save(figure, path)
+    save_png(figure, path)

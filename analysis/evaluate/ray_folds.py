@@ -19,10 +19,8 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 from numpy.typing import NDArray
-from sklearn.base import clone
-from sklearn.metrics import get_scorer
 
-from knotlog.analysis.evaluate.fits import Advance, Split, quiet
+from knotlog.analysis.evaluate.fits import Advance, Split, fit_fold, quiet
 from knotlog.core.cluster import TASK_RETRIES, WATCH_PERIOD_S, RaySession, task_error
 
 R = TypeVar("R")
@@ -67,20 +65,6 @@ def run_tasks(
     return results
 
 
-def fit_fold(
-    estimator: Any,
-    X: Any,
-    y: NDArray[Any],
-    keep: bool,
-    split: Split,
-) -> tuple[float, Any]:
-    """One split: the test part's accuracy, and the fitted estimator when `keep`."""
-    train, test = split
-    fitted = clone(estimator).fit(X[train], y[train])
-    score = float(get_scorer("accuracy")(fitted, X[test], y[test]))
-    return score, fitted if keep else None
-
-
 def cross_folds(
     estimator: Any,
     X: Any,
@@ -89,13 +73,9 @@ def cross_folds(
     *,
     session: RaySession,
     bar: Advance,
-    estimators: bool,
 ) -> Iterator[dict[str, Any]]:
     """`knotlog.analysis.evaluate.fits.cross_folds`'s rows, each split fitted by a task."""
-    shared = (estimator, X, y, estimators)
+    shared = (estimator, X, y, False)
     results = run_tasks(fit_fold, shared, [(s,) for s in splits], session=session, bar=bar)
-    for (_, test), (score, fitted) in zip(splits, results, strict=True):
-        row: dict[str, Any] = {"error": 1.0 - score, "test": test}
-        if estimators:
-            row["estimator"] = fitted
-        yield row
+    for (_, test), (score, _) in zip(splits, results, strict=True):
+        yield {"error": 1.0 - score, "test": test}

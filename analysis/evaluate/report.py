@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from knotlog.analysis import feature_kinds
-from knotlog.analysis.evaluate import html_page, plots
+from knotlog.analysis.evaluate import failure_report, html_page, plots
 from knotlog.analysis.evaluate.curves import Curve
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.evaluate.paper import trial_name
@@ -62,6 +62,7 @@ def as_json(result: Evaluation) -> dict[str, Any]:
             "C": result.semi_C,
             "curves": [asdict(c) for c in result.semi_supervised],
         },
+        "failure_detection": failure_report.as_json(result),
     }
 
 
@@ -155,6 +156,7 @@ FIGURES: tuple[Callable[[Evaluation, Path], dict[str, str]], ...] = (
     _confusions,
     _learning,
     _semi,
+    failure_report.figures,
 )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from knotlog.analysis.evaluate import failure_report
 from knotlog.analysis.evaluate.captions import Captions
 from knotlog.analysis.evaluate.evaluation import Evaluation
 from knotlog.analysis.evaluate.method import method_lines
@@ -51,6 +52,7 @@ def body(
             *_same_at_every_c(result),
         ]
     lines += _nested(result, figures, captions)
+    lines += failure_report.section(result, figures, captions)
     lines += _curves(result, figures, captions)
     lines += _classes(result, captions)
     lines += _features(result, captions)

@@ -1,6 +1,9 @@
 """The index's `evaluations` table: one row per reported number, keyed by the dataset's
 content hash and the settings' hash, so evaluations of different datasets or settings can
-be compared in SQL. Rows of the same dataset and settings are replaced, not added."""
+be compared in SQL; and its `oof_predictions` table, one row per step, feature set and
+outer repeat of the nested cross-validation, under the same keys. Rows of the same
+dataset and settings are replaced, not added, in both tables at once, and the views over
+`oof_predictions` (`knotlog.analysis.index.views.EVALUATION_VIEWS`) made with them."""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ import duckdb
 import pyarrow as pa
 
 from knotlog.analysis.evaluate.evaluation import Evaluation
-from knotlog.analysis.index import database
+from knotlog.analysis.index import database, views
 
 # The columns written for each row: (name, Arrow type, DuckDB type), in the table's order;
 # `evaluated_at` follows, filled by DuckDB.
@@ -39,6 +42,27 @@ DDL = (
     + ", evaluated_at TIMESTAMPTZ NOT NULL DEFAULT now())"
 )
 ARROW_SCHEMA = pa.schema([(name, kind) for name, kind, _ in _COLUMNS])
+
+_OOF_COLUMNS = (
+    ("settings_hash", pa.string(), "VARCHAR NOT NULL"),
+    ("dataset_hash", pa.string(), "VARCHAR NOT NULL"),
+    ("feature_set", pa.string(), "VARCHAR NOT NULL"),
+    ("repeat", pa.int32(), "INTEGER NOT NULL"),
+    ("episode_id", pa.int64(), "BIGINT NOT NULL"),
+    ("step", pa.int32(), "INTEGER NOT NULL"),
+    ("attempted", pa.string(), "VARCHAR NOT NULL"),
+    ("label", pa.string(), "VARCHAR NOT NULL"),
+    ("predicted", pa.string(), "VARCHAR NOT NULL"),
+    ("correct", pa.bool_(), "BOOLEAN NOT NULL"),
+    ("confidence", pa.float64(), "DOUBLE NOT NULL"),
+    ("p_failure", pa.float64(), "DOUBLE NOT NULL"),
+)
+OOF_DDL = (
+    "CREATE TABLE IF NOT EXISTS oof_predictions ("
+    + ", ".join(f"{name} {sql}" for name, _, sql in _OOF_COLUMNS)
+    + ")"
+)
+OOF_SCHEMA = pa.schema([(name, kind) for name, kind, _ in _OOF_COLUMNS])
 
 
 @dataclass(frozen=True)
@@ -126,19 +150,47 @@ def rows(result: Evaluation) -> list[EvaluationRow]:
     return out
 
 
+def oof_rows(result: Evaluation) -> pa.Table:
+    """The `oof_predictions` rows of `result`: by feature set, repeat, episode_id, step."""
+    keys = {"settings_hash": settings_hash(result), "dataset_hash": result.dataset_hash}
+    parts = []
+    for name, oof in result.out_of_fold.items():
+        n = len(oof.repeat)
+        columns = {
+            **{key: [value] * n for key, value in keys.items()},
+            "feature_set": [name] * n,
+            "repeat": oof.repeat,
+            "episode_id": oof.episode_id,
+            "step": oof.step,
+            "attempted": oof.attempted.tolist(),
+            "label": oof.label.tolist(),
+            "predicted": oof.predicted.tolist(),
+            "correct": oof.right,
+            "confidence": oof.confidence,
+            "p_failure": oof.p_failure,
+        }
+        parts.append(pa.table(columns, schema=OOF_SCHEMA))
+    return pa.concat_tables(parts) if parts else OOF_SCHEMA.empty_table()
+
+
 def write(result: Evaluation, db_path: Path) -> int:
-    """Replace this dataset's and settings' rows; the number of rows written."""
+    """Replace this dataset's and settings' rows of `evaluations` and `oof_predictions`,
+    in one transaction; the number of `evaluations` rows written."""
     new = rows(result)
     table = pa.Table.from_pylist([asdict(r) for r in new], schema=ARROW_SCHEMA)
+    same = "dataset_hash = ? AND settings_hash = ?"
+    keys = [result.dataset_hash, settings_hash(result)]
     con = database.connect(db_path)
     try:
         con.execute(DDL)
-        database.replace_rows(
+        con.execute(OOF_DDL)
+        database.replace_tables(
             con,
-            "evaluations",
-            table,
-            delete_where="dataset_hash = ? AND settings_hash = ?",
-            parameters=[result.dataset_hash, settings_hash(result)],
+            [
+                database.Replacement("evaluations", table, same, keys),
+                database.Replacement("oof_predictions", oof_rows(result), same, keys),
+            ],
+            then=views.create_statements(views.EVALUATION_VIEWS),
         )
     except duckdb.Error as e:
         raise database.write_failed(db_path, e) from e

@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import duckdb
@@ -87,6 +88,30 @@ def transaction(con: duckdb.DuckDBPyConnection) -> Iterator[None]:
 INCOMING = "incoming_rows"  # the name `replace_rows` gives the new rows in its statements
 
 
+@dataclass(frozen=True)
+class Replacement:
+    """The rows of one table `replace_rows` replaces.
+
+    Parameters
+    ----------
+    table
+        The table's name (knotlog's own; never user text).
+    rows
+        The new rows: an Arrow table whose columns are the table's first columns, in
+        order (later ones take their defaults).
+    delete_where
+        An SQL condition on `table`'s rows, with `?` for `parameters`; it may name the
+        new rows as `incoming_rows`.
+    parameters
+        The values of the condition's `?`s.
+    """
+
+    table: str
+    rows: pa.Table
+    delete_where: str
+    parameters: Sequence[object] = ()
+
+
 def replace_rows(
     con: duckdb.DuckDBPyConnection,
     table: str,
@@ -95,31 +120,30 @@ def replace_rows(
     delete_where: str,
     parameters: Sequence[object] = (),
 ) -> None:
-    """Replace rows of `table` in one transaction: delete those `delete_where` selects
-    (it may name the new rows as `incoming_rows`), then insert `rows`, an Arrow table whose
-    columns are the table's first columns, in order (later ones take their defaults).
+    """Replace rows of `table` in one transaction: delete those `delete_where` selects,
+    then insert `rows` (see `Replacement`); `con` an open, writable connection."""
+    replace_tables(con, [Replacement(table, rows, delete_where, parameters)])
 
-    Parameters
-    ----------
-    con
-        An open, writable connection.
-    table
-        The table's name (knotlog's own; never user text).
-    rows
-        The new rows.
-    delete_where
-        An SQL condition on `table`'s rows, with `?` for `parameters`.
-    parameters
-        The values of the condition's `?`s.
-    """
-    columns = ", ".join(rows.column_names)
-    con.register(INCOMING, rows)
-    try:
-        with transaction(con):
-            con.execute(f"DELETE FROM {table} WHERE {delete_where}", list(parameters))
-            con.execute(f"INSERT INTO {table} ({columns}) SELECT * FROM {INCOMING}")
-    finally:
-        con.unregister(INCOMING)
+
+def replace_tables(
+    con: duckdb.DuckDBPyConnection,
+    replacements: Sequence[Replacement],
+    *,
+    then: Sequence[str] = (),
+) -> None:
+    """Each of `replacements` in turn, then the statements `then`, all in one transaction:
+    every table changes, or none does."""
+    with transaction(con):
+        for r in replacements:
+            columns = ", ".join(r.rows.column_names)
+            con.register(INCOMING, r.rows)
+            try:
+                con.execute(f"DELETE FROM {r.table} WHERE {r.delete_where}", list(r.parameters))
+                con.execute(f"INSERT INTO {r.table} ({columns}) SELECT * FROM {INCOMING}")
+            finally:
+                con.unregister(INCOMING)
+        for statement in then:
+            con.execute(statement)
 
 
 def write_failed(path: Path, error: duckdb.Error) -> KnotlogError:

@@ -5,6 +5,7 @@ wraps LIBSVM), multi-class one-versus-one with voting as LIBSVM does it (whateve
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any
 
@@ -100,6 +101,18 @@ class LinearGramSVC(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
 
     def decision_function(self, X: Any) -> Any:
         return self.svc_.decision_function(self._kernel(X))
+
+    def pairwise_decisions(self, X: Any) -> NDArray[np.float64]:
+        """LIBSVM's decision values (n_samples, n_pairs), positive for the pair's first
+        class: the values its vote counts (as `LinearOvO.pairwise_decisions`)."""
+        # A shallow copy asked for scikit-learn's one-vs-one shape: `decision_function`
+        # reads the shape when called, and the fitted SVC stays as it is.
+        svc = copy.copy(self.svc_).set_params(decision_function_shape="ovo")
+        values = np.asarray(svc.decision_function(self._kernel(X)), np.float64)
+        if values.ndim == 1:  # two classes: scikit-learn's sign is LIBSVM's negated
+            out: NDArray[np.float64] = -values[:, None]
+            return out
+        return values
 
     def predict(self, X: Any) -> Any:
         return self.svc_.predict(self._kernel(X))

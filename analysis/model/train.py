@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.model_selection import StratifiedKFold
 from sklearn.pipeline import Pipeline
 
 from knotlog.analysis.evaluate.fits import quiet
@@ -32,13 +31,11 @@ from knotlog.analysis.evaluate.nested import grid_search, inner_folds
 from knotlog.analysis.evaluate.prepared import Prepared, prepare
 from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn import dataset
-from knotlog.analysis.learn.dataset import Block
 from knotlog.analysis.learn.errors import ClassesError
-from knotlog.analysis.learn.linear import make_linear_svm
 from knotlog.analysis.learn.matrices import dense
-from knotlog.analysis.learn.solvers import LIBLINEAR, LinearSettings
-from knotlog.analysis.learn.svm import make_svm
+from knotlog.analysis.learn.solvers import LIBLINEAR
 from knotlog.analysis.model import ovo
+from knotlog.analysis.model.calibration import Fit, fit_pairs, platt_sigmoids
 from knotlog.analysis.model.modelfile import Model, ModelBlock
 from knotlog.core.errors import KnotlogError
 
@@ -113,60 +110,6 @@ def choose_c(
     }
 
 
-@dataclass(frozen=True)
-class Fit:
-    """What to fit: the solver, the blocks of the columns it is given, LIBLINEAR's settings."""
-
-    solver: str
-    blocks: tuple[Block, ...]
-    linear: LinearSettings
-
-
-def fit_pairs(
-    C: float, how: Fit, X: Any, y: NDArray[Any]
-) -> tuple[Pipeline, NDArray[np.float64], NDArray[np.float64]]:
-    """The SVM fitted on (X, y), with its one-vs-one weights and intercepts in LIBSVM's
-    orientation."""
-    if how.solver == LIBLINEAR:
-        pipe = make_linear_svm(C, how.blocks, how.linear).fit(X, y)
-        return pipe, pipe["svm"].coef_, pipe["svm"].intercept_
-    pipe = make_svm(C, how.blocks).fit(X, y)
-    coef, intercept = ovo.pairwise(pipe["svm"])
-    return pipe, coef, intercept
-
-
-def out_of_fold_decisions(
-    data: Prepared,
-    yi: NDArray[np.int64],
-    n_classes: int,
-    C: float,
-    *,
-    folds: int,
-    seed: int,
-    linear: LinearSettings,
-) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Each step's pairwise decision values from a model fitted without its fold."""
-    n_pairs = len(ovo.pairs(n_classes))
-    values = np.zeros((len(yi), n_pairs))
-    known = np.zeros((len(yi), n_pairs), np.bool_)
-    index = {pair: p for p, pair in enumerate(ovo.pairs(n_classes))}
-    splitter = StratifiedKFold(folds, shuffle=True, random_state=seed)
-    with quiet():
-        splits = list(splitter.split(data.X, yi))
-    for train, test in splits:
-        present = np.unique(yi[train])
-        if len(present) < 2:
-            continue
-        how = Fit(data.solver, data.blocks, linear)
-        pipe, coef, intercept = fit_pairs(C, how, data.X[train], yi[train])
-        local = ovo.decisions(dense(pipe["scale"].transform(data.X[test])), coef, intercept)
-        for q, (a, b) in enumerate(ovo.pairs(len(present))):
-            p = index[(int(present[a]), int(present[b]))]
-            values[test, p] = local[:, q]
-            known[test, p] = True
-    return values, known
-
-
 def _training_record(db_path: Path, data: dataset.Dataset, kind: str) -> dict[str, Any]:
     """What a model file says of the steps it was trained on."""
     return {
@@ -177,28 +120,6 @@ def _training_record(db_path: Path, data: dataset.Dataset, kind: str) -> dict[st
         "dataset_content_hash": data.content_hash,
         "training_set_hash": training_set_hash(data, kind),
     }
-
-
-def _platt(
-    prepared: Prepared,
-    yi: NDArray[np.int64],
-    n_classes: int,
-    C: float,
-    *,
-    folds: int,
-    seed: int,
-    linear: LinearSettings,
-) -> tuple[NDArray[np.float64], list[int]]:
-    """Each class pair's Platt sigmoid, fitted on out-of-fold decision values of `C`
-    (none with fewer than two folds), and how many values each pair had."""
-    if folds >= 2:
-        values, known = out_of_fold_decisions(
-            prepared, yi, n_classes, C, folds=folds, seed=seed, linear=linear
-        )
-    else:
-        values = np.zeros((len(yi), len(ovo.pairs(n_classes))))
-        known = np.zeros(values.shape, np.bool_)
-    return ovo.calibrate(values, yi, known, n_classes), ovo.pair_counts(yi, known, n_classes)
 
 
 def train(
@@ -239,7 +160,7 @@ def train(
         raise KnotlogError(f"the SVM's classes {list(fitted_classes)} are not {list(classes)}")
     yi = ovo.class_index(classes, y.tolist())
     folds = inner_folds(y, settings)
-    platt, per_pair = _platt(
+    platt, per_pair = platt_sigmoids(
         prepared, yi, len(classes), C, folds=folds, seed=settings.seed, linear=settings.liblinear
     )
     if min(per_pair) == 0:
