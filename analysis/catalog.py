@@ -1,7 +1,8 @@
 """What the index holds, one line per table and view, as `knotlog query --help` lists it:
 the indexer's tables (`index.tables`), the tables other commands add to it (`features`,
-`evaluations`, `predictions`, from the DDL those commands run) and the views
-(`index.views`). Names come from the definitions, so the list cannot drift from them.
+`evaluations`, `oof_predictions`, `predictions`, from the DDL those commands run) and the
+views (`index.views`, those `knotlog evaluate` makes included). Names come from the
+definitions, so the list cannot drift from them.
 
 Imported only when that help is shown: the modules that define the tables load DuckDB,
 Arrow and scikit-learn.
@@ -36,6 +37,7 @@ def table_name(ddl: str) -> str:
 def command_tables() -> dict[str, str]:
     """The DDL of each table a command other than `index` adds, with what a row is."""
     from knotlog.analysis.evaluate.table import DDL as EVALUATIONS_DDL
+    from knotlog.analysis.evaluate.table import OOF_DDL
     from knotlog.analysis.features.vectors import FEATURES_DDL
     from knotlog.analysis.model.prediction import PREDICTIONS_DDL
 
@@ -44,6 +46,9 @@ def command_tables() -> dict[str, str]:
         "parameters and the vector, sparse or dense (dense_vector(...) expands it)",
         EVALUATIONS_DDL: "one row per reported number (knotlog evaluate): dataset and "
         "settings hashes, section, feature set, error and interval",
+        OOF_DDL: "one row per step, feature set and outer repeat of the nested "
+        "cross-validation (knotlog evaluate): the out-of-fold predicted label, whether it "
+        "is correct, its confidence and p_failure",
         PREDICTIONS_DDL: "one row per step and model (knotlog predict --db): the predicted "
         "label and its confidence",
     }
@@ -66,9 +71,9 @@ def tables() -> list[Entry]:
 
 def views() -> list[Entry]:
     """Every view of an index."""
-    from knotlog.analysis.index.views import VIEWS
+    from knotlog.analysis.index.views import EVALUATION_VIEWS, VIEWS
 
-    return [Entry(name, view.about) for name, view in VIEWS.items()]
+    return [Entry(name, view.about) for name, view in (VIEWS | EVALUATION_VIEWS).items()]
 
 
 def listing(*, width: int | None = None) -> str:

@@ -14,7 +14,7 @@ import pytest
 
 from knotlog import cli
 from knotlog.analysis import catalog
-from knotlog.analysis.index import store
+from knotlog.analysis.index import store, views
 from knotlog.analysis.review import serving
 from knotlog.recorder.settings import EpisodeSettings
 
@@ -153,6 +153,8 @@ def index_objects(tmp_path: Path) -> set[str]:
     try:
         for ddl in catalog.command_tables():
             con.execute(ddl)
+        for statement in views.create_statements(views.EVALUATION_VIEWS):
+            con.execute(statement)  # `knotlog evaluate` makes them with its tables
         rows = con.execute("SELECT table_name FROM information_schema.tables").fetchall()
     finally:
         con.close()

@@ -10,7 +10,7 @@ from pathlib import Path
 from knotlog_runner import REPO
 
 from knotlog.analysis import catalog
-from knotlog.analysis.index import store
+from knotlog.analysis.index import store, views
 from knotlog.schemas import SCHEMA_VERSION, topics
 
 DOCS = REPO / "docs"
@@ -70,11 +70,13 @@ def test_the_log_format_states_the_schema_version_the_code_writes() -> None:
 
 def index_columns(tmp_path: Path) -> tuple[dict[str, list[str]], dict[str, list[str]]]:
     """(table -> columns, view -> columns) of an index made by the indexer's own code,
-    with the tables the features, evaluate and predict commands add."""
+    with the tables the features, evaluate and predict commands add and evaluate's views."""
     con = store.open_for_writing(tmp_path / "index.duckdb")
     try:
         for ddl in catalog.command_tables():
             con.execute(ddl)
+        for statement in views.create_statements(views.EVALUATION_VIEWS):
+            con.execute(statement)  # as `knotlog evaluate` makes them, after its tables
         found: dict[str, dict[str, list[str]]] = {"BASE TABLE": {}, "VIEW": {}}
         for kind, table, column in con.execute(
             "SELECT t.table_type, c.table_name, c.column_name FROM information_schema.columns c "

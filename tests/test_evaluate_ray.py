@@ -50,7 +50,7 @@ def test_evaluate_on_ray_writes_the_report_and_curves_of_one_local_worker(
     tasks = [line.split()[1:] for line in done.stderr.splitlines() if line.startswith("tasks ")]
     # Every curve's points ran as tasks: 6 splits of 6 shares, 5 of 7 labelled shares.
     assert ["_learning_point", "36"] in tasks and ["_semi_point", "35"] in tasks
-    assert ["fit_fold", "5"] in tasks  # the nested folds of the one outer repeat
+    assert ["nested_fold", "5"] in tasks  # the nested folds of the one outer repeat
     report = json.loads((tmp_path / "local" / "report.json").read_text())
     errors = [e for c in report["learning_curve"] + report["semi_supervised"]["curves"]
               for e in c["error"]]  # fmt: skip
