@@ -340,7 +340,7 @@ def test_predict_db_writes_the_predictions_table_replacing_its_own_rows(
     ).fetchall()
     others = con.execute("SELECT count(*) FROM predictions WHERE model_hash = 'other'").fetchone()
     con.close()
-    expected = predict_index(model, db)
+    expected = predict_index(model, db).steps
     assert got == [(p.episode_id, p.step, p.predicted, p.confidence) for p in expected]
     assert others == (1,)
     assert "episode-0.mcap" in run.out.splitlines()[2]  # the table names episode files

@@ -136,6 +136,7 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
 def run_predict(args: argparse.Namespace) -> int:
     from knotlog.analysis import query
     from knotlog.analysis.model import modelfile, prediction
+    from knotlog.analysis.model.in_sample import IN_SAMPLE
 
     if args.episodes and args.db is not None:
         print(f"{PROG}: error: give EPISODE files or --db, not both", file=sys.stderr)
@@ -143,6 +144,7 @@ def run_predict(args: argparse.Namespace) -> int:
     model = modelfile.load(args.model)
     started = time.perf_counter()
     summary: list[str] = []
+    held_out: list[str] = []
     if args.episodes:
         with Status(args.progress, f"predict: classifying the steps of {len(args.episodes)} files"):
             found = [
@@ -151,7 +153,12 @@ def run_predict(args: argparse.Namespace) -> int:
     else:
         db_path: Path = args.db or Path(DEFAULT_DB)
         with Status(args.progress, f"predict: classifying the steps of {db_path}"):
-            found = prediction.predict_index(model, db_path)
+            indexed = prediction.predict_index(model, db_path)
+            found = indexed.steps
+            if indexed.in_sample:
+                from knotlog.analysis.model.in_sample import held_out_line
+
+                held_out.append(held_out_line(db_path, model, indexed.dataset_hash))
             n_rows = prediction.write_predictions(db_path, model.sha256, found)
         summary.append(
             f"index      {db_path}: {len(found)} predictions of model {model.sha256[:16]} "
@@ -165,7 +172,9 @@ def run_predict(args: argparse.Namespace) -> int:
     summary[:0] = [
         f"model      {args.model} ({model.kind}, {len(model.classes)} classes, C {model.C:g})",
         f"steps      {len(found)}; predicted = label for {correct} of {len(known)}"
-        + (f" ({100 * correct / len(known):.1f}%)" if known else ""),
+        + (f" ({100 * correct / len(known):.1f}%)" if known else "")
+        + (f"; {IN_SAMPLE}" if held_out else ""),
+        *(f"held-out   {line}" for line in held_out),
     ]
     summary.append(f"time       {time.perf_counter() - started:.1f} s")
     stream = sys.stdout if args.format == "table" else sys.stderr

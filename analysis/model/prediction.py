@@ -76,10 +76,21 @@ def _features_hint(model: Model, db_path: Path) -> str:
 # -- the index ----------------------------------------------------------------------------
 
 
-def predict_index(model: Model, db_path: Path) -> list[StepPrediction]:
+@dataclass(frozen=True)
+class IndexPredictions:
+    """`predict_index`'s answer: the steps, and whether they are the model's training
+    steps (`in_sample.is_training_set`), of the dataset `dataset_hash`."""
+
+    steps: list[StepPrediction]
+    in_sample: bool
+    dataset_hash: str
+
+
+def predict_index(model: Model, db_path: Path) -> IndexPredictions:
     """Every indexed step, classified from the index's features of the model's kind."""
     from knotlog.analysis.learn import dataset
     from knotlog.analysis.learn.errors import DatasetError
+    from knotlog.analysis.model.in_sample import is_training_set
 
     try:
         data = dataset.load(db_path, [model.kind])
@@ -99,12 +110,13 @@ def predict_index(model: Model, db_path: Path) -> list[StepPrediction]:
         )
     paths = _episode_paths(db_path)
     labels, confidence = _labels(model, matrix.values)
-    return [
+    steps = [
         StepPrediction(paths.get(int(e), str(e)), int(e), int(s), str(t), p, c)
         for e, s, t, p, c in zip(
             data.episode_ids, data.steps, data.labels, labels, confidence, strict=True
         )
     ]
+    return IndexPredictions(steps, is_training_set(model, data), data.content_hash)
 
 
 def _episode_paths(db_path: Path) -> dict[int, str]:
