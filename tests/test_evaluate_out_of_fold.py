@@ -7,13 +7,14 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from pathlib import Path
 from typing import Any
 
 import duckdb
 import numpy as np
 import pytest
-from knotlog_runner import REPO
+from knotlog_runner import REPO, knotlog
 from learn_support import add_features, synthetic_index
 from sklearn.metrics import average_precision_score, roc_auc_score
 
@@ -169,3 +170,39 @@ def test_recall_at_a_precision_is_the_best_threshold_reaching_it() -> None:
     # then 0.05 wrong, 0.3 right, 0.2 wrong, 0.1 right.
     gaps = [0.95, 0.95, 0.05, 0.7, 0.2, 0.9]
     assert got.calibration_error == pytest.approx(sum(gaps) / 8, abs=1e-15)
+
+
+def test_predict_on_the_models_training_steps_says_in_sample_and_gives_out_of_fold_accuracy(
+    evaluated: tuple[Path, dict[str, Any]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    db = tmp_path / "index.duckdb"
+    shutil.copy(evaluated[0], db)
+    model = tmp_path / "tsc.knotlog-model"
+    assert (
+        knotlog(capsys, "train", "--db", str(db), "--features", "tsc", "--out", str(model)).code
+        == 0
+    )
+    run = knotlog(capsys, "predict", str(model), "--db", str(db))
+    assert run.code == 0, run.err
+    (held_out,) = rows(
+        db,
+        "SELECT settings_hash, count(*) FILTER (WHERE correct) AS c, count(*) AS n "
+        "FROM oof_predictions WHERE feature_set = 'tsc' GROUP BY ALL",
+    )
+    lines = run.out.splitlines()
+    steps = next(line for line in lines if line.startswith("steps "))
+    assert steps.endswith("; in-sample: these are the model's training steps")
+    assert (
+        f"held-out   out-of-fold {100 * held_out['c'] / held_out['n']:.1f}% ({held_out['c']} "
+        f"of {held_out['n']} predictions, 2 repeats of the nested cross-validation, knotlog "
+        f"evaluate settings {held_out['settings_hash'][:12]})"
+    ) in lines
+    with duckdb.connect(str(db)) as con:
+        con.execute("DROP TABLE oof_predictions CASCADE")
+    run = knotlog(capsys, "predict", str(model), "--db", str(db))
+    assert "held-out   none in the index; `knotlog evaluate --features tsc` stores " in run.out
+    with duckdb.connect(str(db)) as con:  # another dataset: one step fewer
+        con.execute("DELETE FROM steps WHERE episode_id = 0 AND step = 0")
+    run = knotlog(capsys, "predict", str(model), "--db", str(db))
+    assert run.code == 0, run.err
+    assert "in-sample" not in run.out and "held-out" not in run.out

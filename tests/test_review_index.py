@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import itertools
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import duckdb
 import pytest
@@ -13,6 +15,8 @@ from index_support import copy_episodes
 from knotlog_runner import knotlog
 from test_review_episode import read_rrd, verify
 
+from knotlog.analysis.evaluate.table import OOF_DDL
+from knotlog.analysis.learn.dataset import content_hash
 from knotlog.analysis.model.prediction import PREDICTIONS_DDL
 from knotlog.cli import main
 
@@ -91,6 +95,19 @@ def _writable_copy(db: Path, tmp_path: Path) -> Path:
     return tmp_path / "logs" / db.name
 
 
+def _review_steps(
+    capsys: pytest.CaptureFixture[str], db: Path, steps: Sequence[tuple[int, int]], says: str
+) -> Any:
+    """The recording `review --where` makes of the (episode_id, step) pairs `steps`, once
+    its summary line has said `says`."""
+    rrd = db.parent / "steps.rrd"
+    where = "(episode_id, step) IN (" + ", ".join(f"({e}, {s})" for e, s in steps) + ")"
+    run = knotlog(capsys, "review", "--db", str(db), "--where", where, "--save", str(rrd))
+    assert run.code == 0, run.err
+    assert says in run.out
+    return read_rrd(rrd)
+
+
 def test_predictions_in_the_index_are_shown_right_or_wrong(
     db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -104,12 +121,8 @@ def test_predictions_in_the_index_are_shown_right_or_wrong(
             "INSERT INTO predictions VALUES ('m1', ?, ?, ?, 0.8), ('m1', ?, ?, ?, 0.3)",
             [e0, s0, label0, e1, s1, wrong],
         )
-    rrd_path = tmp_path / "predicted.rrd"
-    where = f"(episode_id, step) IN (({e0}, {s0}), ({e1}, {s1}))"
-    run = knotlog(capsys, "review", "--db", str(copied), "--where", where, "--save", str(rrd_path))
-    assert run.code == 0, run.err
-    assert "predictions: 1 right, 1 wrong" in run.out
-    rrd = read_rrd(rrd_path)
+    says = "predictions of the index's predictions table (no out-of-fold tsc predictions): "
+    rrd = _review_steps(capsys, copied, [(e0, s0), (e1, s1)], says + "1 right, 1 wrong")
     (first,) = [t for _, t in rrd.texts[f"/steps/ep{e0}_s{s0}/log"]]
     (second,) = [t for _, t in rrd.texts[f"/steps/ep{e1}_s{s1}/log"]]
     assert first.endswith(f"predicted {label0} (confidence 0.80): right")
@@ -164,8 +177,38 @@ def test_a_trained_model_file_gives_every_replayed_step_a_prediction(
         str(rrd_path),
     )
     assert run.code == 0, run.err
+    assert "predictions in-sample (the model's training steps): " in run.out
     assert ", 0 none" in run.out
     rrd = read_rrd(rrd_path)
     texts = [t for e, lines in rrd.texts.items() if e.endswith("/log") for _, t in lines]
     assert len(texts) == len(_expected(db, "true"))
     assert all("; predicted " in t and t.endswith((": right", ": wrong")) for t in texts)
+
+
+def test_out_of_fold_predictions_in_the_index_are_shown_instead_and_named(
+    db: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    copied = _writable_copy(db, tmp_path)
+    with duckdb.connect(str(copied)) as con:
+        steps = con.execute(
+            "SELECT episode_id, step, attempted, label FROM steps ORDER BY 1, 2"
+        ).fetchall()
+        dataset_hash = content_hash(con)
+        con.execute(PREDICTIONS_DDL)
+        con.execute(OOF_DDL)
+        for (e, s, attempted, label), right in zip(steps[:2], (True, False), strict=True):
+            predicted = label if right else ("failure" if label != "failure" else "straighten")
+            con.execute(
+                "INSERT INTO predictions VALUES ('m1', ?, ?, ?, 0.9)", [e, s, label]
+            )  # the model's own: right, in-sample
+            for repeat in (0, 1):
+                con.execute(
+                    "INSERT INTO oof_predictions VALUES ('s1', ?, 'tsc', ?, ?, ?, ?, ?, ?, ?, "
+                    "0.6, 0.1)",
+                    [dataset_hash, repeat, e, s, attempted, label, predicted, right],
+                )
+    (e0, s0, *_), (e1, s1, *_) = steps[:2]
+    says = "predictions out-of-fold (tsc, knotlog evaluate settings s1, repeat 1 of 2): "
+    rrd = _review_steps(capsys, copied, [(e0, s0), (e1, s1)], says + "1 right, 1 wrong, 0 none")
+    cards = [t for e, lines in rrd.texts.items() for _, t in lines if t.startswith("### ")]
+    assert len(cards) == 2 and all("| predicted (out-of-fold) | " in c for c in cards)

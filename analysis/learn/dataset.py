@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,6 +95,23 @@ def connect_read_only(db_path: Path) -> duckdb.DuckDBPyConnection:
     return database.connect(db_path, read_only=True)
 
 
+# The steps' row order: a dataset's, and so its content hash's.
+_STEP_ORDER = "ORDER BY e.seed, e.path, s.step"
+
+
+def _content_hash(file_hashes: Iterable[str]) -> str:
+    return hashlib.sha256("\n".join(file_hashes).encode()).hexdigest()
+
+
+def content_hash(con: duckdb.DuckDBPyConnection) -> str:
+    """The content hash `load` gives the index open on `con` (its steps' episode files'
+    hashes in row order), without loading anything else."""
+    rows = con.execute(
+        f"SELECT e.content_hash FROM steps s JOIN episodes e USING (episode_id) {_STEP_ORDER}"
+    ).fetchall()
+    return _content_hash(str(r[0]) for r in rows)
+
+
 def load(db_path: Path, kinds: Sequence[str]) -> Dataset:
     """The index's steps with the feature sets `kinds`; a `DatasetError` when the index
     holds no steps or a feature set is missing or stale for some of them."""
@@ -105,14 +122,13 @@ def load(db_path: Path, kinds: Sequence[str]) -> Dataset:
             raise DatasetError(f"{db_path} is not a knotlog index; make one with `knotlog index`")
         rows = con.execute(
             "SELECT s.episode_id, coalesce(e.seed, -1), s.step, s.label, s.attempted, "
-            "e.content_hash FROM steps s JOIN episodes e USING (episode_id) "
-            "ORDER BY e.seed, e.path, s.step"
+            f"e.content_hash FROM steps s JOIN episodes e USING (episode_id) {_STEP_ORDER}"
         ).fetchall()
         if not rows:
             raise DatasetError(f"the index {db_path} holds no steps; record and index episodes")
         keys = np.array([(r[0], r[2]) for r in rows], np.int64)
         order = {(int(e), int(s)): i for i, (e, s) in enumerate(keys)}
-        digest = hashlib.sha256("\n".join(str(r[5]) for r in rows).encode()).hexdigest()
+        digest = _content_hash(str(r[5]) for r in rows)
         features = {
             kind: _feature_matrix(con, db_path, kind, order, "features" in tables) for kind in kinds
         }

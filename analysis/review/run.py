@@ -118,6 +118,10 @@ def _run_where(args: argparse.Namespace, waiting: Status) -> int:
     try:
         chosen = selection.select(con, db, args.where)
         shown, note = predictions.from_index(con)
+        kind, in_sample = predictions.DEFAULT_KIND, False
+        if args.model is not None:
+            kind, in_sample = predictions.trained_on(con, args.model)
+        held_out = predictions.from_out_of_fold(con, kind)
     except readonly_sql.SqlError as e:
         print(f"{PROG}: {e}", file=sys.stderr, flush=True)
         return 2
@@ -128,9 +132,18 @@ def _run_where(args: argparse.Namespace, waiting: Status) -> int:
     if not chosen:
         raise KnotlogError(f"no indexed step matches {args.where!r}")
     episodes = _load_episodes(chosen)
-    if args.model is not None:
+    # What the verdicts are: out-of-fold when the index holds them, else the model's own.
+    source = f"of the index's predictions table (no out-of-fold {kind} predictions)"
+    if held_out is not None:
+        shown, source = held_out.predictions, held_out.source
+    elif args.model is not None:
         ids = {item.path: item.episode_id for item in chosen}
         shown = predictions.from_model(args.model, [(ids[p], p) for p in episodes])
+        if in_sample:
+            shown = predictions.marked(shown, "in-sample")
+            source = "in-sample (the model's training steps)"
+        else:
+            source = "of the model"
     playlist = _playlist(chosen, episodes)
     parts = [f"{s.episode.content_hash}:{s.step.index}" for s in playlist]
     with output.delivered(sink) as target:
@@ -157,7 +170,7 @@ def _run_where(args: argparse.Namespace, waiting: Status) -> int:
     labels = {(s.key, s.step.index): s.step.label for s in playlist}
     summary = (
         f"{_count(len(playlist), 'step')} of {_count(len({s.key for s in playlist}), 'episode')} "
-        f"where {args.where}" + _verdicts(shown, labels)
+        f"where {args.where}" + _verdicts(shown, labels, source)
     )
     return _finish(rec, sink, served, summary, waiting)
 
@@ -209,11 +222,14 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
-def _verdicts(shown: texts.Predictions | None, labels: dict[tuple[int, int], str]) -> str:
+def _verdicts(
+    shown: texts.Predictions | None, labels: dict[tuple[int, int], str], source: str = ""
+) -> str:
     if not shown:
         return ""
     right, wrong = texts.counts(shown, labels)
-    return f"; predictions: {right} right, {wrong} wrong, {len(labels) - right - wrong} none"
+    which = f" {source}" if source else ""
+    return f"; predictions{which}: {right} right, {wrong} wrong, {len(labels) - right - wrong} none"
 
 
 def _deliver(rec: rr.RecordingStream, sink: output.Sink) -> None:

@@ -13,6 +13,7 @@ from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 class Prediction:
     label: str
     confidence: float
+    source: str = ""  # "out-of-fold" for `knotlog evaluate`'s; "" for a model's own
 
 
 # (episode key, step index) -> prediction. The key is the index's episode_id when the
@@ -65,7 +66,8 @@ def card(key: int, seed: int, step: StepResult, prediction: Prediction | None) -
     ]
     if prediction is not None:
         mark = "✓ right" if verdict(step, prediction) == "right" else "✗ wrong"
-        rows.append(("predicted", f"`{prediction.label}` ({prediction.confidence:.2f}) {mark}"))
+        name = f"predicted ({prediction.source})" if prediction.source else "predicted"
+        rows.append((name, f"`{prediction.label}` ({prediction.confidence:.2f}) {mark}"))
     table = "\n".join(f"| {name} | {value} |" for name, value in rows)
     return f"### Episode {key} (seed {seed}), step {step.index}\n\n| | |\n|---|---|\n{table}\n"
 
