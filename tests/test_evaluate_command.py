@@ -74,12 +74,16 @@ def test_report_json_holds_the_issues_fields_as_fractions(
     assert report["dataset"]["class_counts"] == {c: 12 for c in CLASSES}
 
 
-def test_the_same_seed_gives_the_same_report_whatever_the_workers(
+def test_the_same_seed_gives_the_same_report_and_predictions_whatever_the_workers(
     index: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     one, two, other = tmp_path / "one", tmp_path / "two", tmp_path / "other"
-    assert evaluate(capsys, index, one, "--features", "traj").code == 0
-    assert evaluate(capsys, index, two, "--features", "traj", "--workers", "2").code == 0
+    predictions = []
+    for out, workers in ((one, "1"), (two, "2")):
+        assert evaluate(capsys, index, out, "--features", "traj", "--workers", workers).code == 0
+        with duckdb.connect(str(index), read_only=True) as con:
+            predictions.append(con.execute("FROM oof_predictions ORDER BY ALL").fetchall())
+    assert predictions[0] == predictions[1] and len(predictions[0]) == 48  # one repeat
     assert evaluate(capsys, index, other, "--features", "traj", "--seed", "7").code == 0
     for name in ("report.md", "report.html", "confusion-traj.png"):
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
