@@ -20,6 +20,8 @@ from sklearn.metrics import average_precision_score, roc_auc_score
 
 from knotlog.analysis.evaluate.failure_detection import detection
 from knotlog.analysis.evaluate.out_of_fold import OutOfFold
+from knotlog.analysis.learn.svm import LinearGramSVC
+from knotlog.analysis.model import ovo
 from knotlog.cli import main
 
 OPTIONS = ("--protocol", "nested", "--repeats", "2", "--permutations", "1")
@@ -206,3 +208,15 @@ def test_predict_on_the_models_training_steps_says_in_sample_and_gives_out_of_fo
     run = knotlog(capsys, "predict", str(model), "--db", str(db))
     assert run.code == 0, run.err
     assert "in-sample" not in run.out and "held-out" not in run.out
+
+
+@pytest.mark.parametrize("n_classes", [2, 4])
+def test_the_gram_svms_pairwise_decisions_are_the_values_its_vote_counts(n_classes: int) -> None:
+    rng = np.random.default_rng(n_classes)
+    y = np.array([f"c{i % n_classes}" for i in range(60)])
+    X = rng.normal(size=(60, 5)) + (np.arange(60) % n_classes)[:, None]
+    svm = LinearGramSVC(0.1).fit(X, y)
+    values = svm.pairwise_decisions(X)
+    assert values.shape == (60, n_classes * (n_classes - 1) // 2)
+    voted = svm.classes_[ovo.winners(values, n_classes)]
+    np.testing.assert_array_equal(voted, svm.predict(X))
