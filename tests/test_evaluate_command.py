@@ -82,7 +82,14 @@ def test_the_same_seed_gives_the_same_report_and_predictions_whatever_the_worker
     for out, workers in ((one, "1"), (two, "2")):
         assert evaluate(capsys, index, out, "--features", "traj", "--workers", workers).code == 0
         with duckdb.connect(str(index), read_only=True) as con:
-            predictions.append(con.execute("FROM oof_predictions ORDER BY ALL").fetchall())
+            predictions.append(
+                con.execute(
+                    "FROM oof_predictions WHERE settings_hash IN (SELECT settings_hash FROM "
+                    "evaluations WHERE json_extract_string(settings, '$.seed') = '0' AND "
+                    "json_extract(settings, '$.feature_sets')::VARCHAR = '[\"traj\"]') "
+                    "ORDER BY ALL"
+                ).fetchall()
+            )  # this run's: the module's other tests evaluate the same index
     assert predictions[0] == predictions[1] and len(predictions[0]) == 48  # one repeat
     assert evaluate(capsys, index, other, "--features", "traj", "--seed", "7").code == 0
     for name in ("report.md", "report.html", "confusion-traj.png"):
