@@ -13,7 +13,8 @@ import numpy as np
 from knotlog.recorder.environment import Environment
 from knotlog.recorder.policy import Policy, ScriptedPolicy, Stop
 from knotlog.recorder.records import StepRecord, StepResult
-from knotlog.recorder.settings import LABEL_FAILURE, EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
+from knotlog.schemas.labels import LABEL_FAILURE
 
 EPISODES_PER_BASE_SEED = 100_000
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from rich.progress import BarColumn, Progress, TaskID, TextColumn
 
 from knotlog.core.progress import ProgressMode, same_terminal, transient_bar
-from knotlog.recorder.settings import LABEL_FAILURE
+from knotlog.schemas.labels import LABEL_FAILURE
 
 if TYPE_CHECKING:
     from knotlog.recorder.records import StepResult

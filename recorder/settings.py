@@ -1,13 +1,10 @@
-"""`EpisodeSettings`, what every episode runs with, and the label of a failed step: the part
-of an episode's records that imports nothing, so that the options of `simulate` and
-`record` show its defaults, and `record`'s main process tallies steps, without loading
-the simulator."""
+"""`EpisodeSettings`, what every episode runs with: the part of an episode's records that
+imports nothing, so that the options of `simulate` and `record` show its defaults without
+loading the simulator."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-LABEL_FAILURE = "failure"  # a step's label when its post-condition failed
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,8 @@ from knotlog import cli
 from knotlog.recorder import commands as recorder_commands
 from knotlog.recorder.exceptions import InvalidSettingError
 from knotlog.recorder.records import StepRecord, StepResult
-from knotlog.recorder.settings import LABEL_FAILURE, EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
+from knotlog.schemas.labels import LABEL_FAILURE
 
 FIELDS = [
     "episode",

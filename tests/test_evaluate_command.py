@@ -98,7 +98,8 @@ def test_the_same_seed_gives_the_same_report_and_predictions_whatever_the_worker
     reports = [json.loads((run / "report.json").read_text()) for run in (one, two)]
     commands = [report["provenance"].pop("command") for report in reports]
     assert reports[0] == reports[1]
-    assert [w for w in commands[1] if w not in commands[0]] == [str(two), "--workers", "2"]
+    differ = [(a, b) for a, b in zip(*commands, strict=True) if a != b]
+    assert differ == [(str(one), str(two)), ("1", "2")]  # the --out folder, --workers K
     assert (one / "report.json").read_text() != (other / "report.json").read_text()
 
 

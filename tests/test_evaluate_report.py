@@ -95,7 +95,11 @@ def test_the_report_opens_with_a_five_line_summary_of_its_own_numbers(out: Path)
     assert f"{_pct(nested[best]['ci_low'])} to {_pct(nested[best]['ci_high'])}" in summary[0]
     paired = data["paired_tests"][0]
     assert f"p = {paired['p_value']:.3g}" in summary[1]
-    assert f"Trajectory only {nested['traj']['recall']['failure']:.2f}" in summary[2]
+    for name, detection in data["failure_detection"]["feature_sets"].items():
+        every = detection["all"]
+        auroc = "-" if every["auroc"] is None else f"{every['auroc']:.2f}"
+        said = f"AUROC {auroc} and recall {every['recall_at_precision_80']:.2f} at precision 0.8"
+        assert said in summary[2], name
     for name, control in data["permutation_control"].items():
         verdict = "beats" if nested[name]["ci_high"] < control["error"] else "does not beat"
         assert f"{verdict} shuffled labels ({_pct(nested[name]['ci_high'])}" in summary[3]
@@ -107,7 +111,8 @@ def test_tables_and_figures_are_numbered_in_order_with_captions(out: Path) -> No
     tables = [int(n) for n in re.findall(r"^\*\*Table (\d+)\.\*\* \S", markdown, re.M)]
     figures = [int(n) for n in re.findall(r"^\*\*Figure (\d+)\.\*\* \S", markdown, re.M)]
     assert tables == list(range(1, len(tables) + 1))
-    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 5
+    # confusions, curves, and failure detection's ROC, precision-recall and reliability
+    assert figures == list(range(1, len(figures) + 1)) and len(figures) == 8
     # every table has a caption: as many captions as header rows
     assert len(tables) == len(re.findall(r"^\|[^\n]*\n\|---", markdown, re.M))
     assert markdown.count("![Figure ") == len(figures)
@@ -267,7 +272,7 @@ def test_report_html_stands_alone_and_holds_the_markdowns_tables(out: Path) -> N
     page.close()
     assert text.startswith("<!DOCTYPE html>") and "<style>" in text
     markdown = (out / "report.md").read_text()
-    assert len(page.images) == markdown.count("![Figure ") == 5
+    assert len(page.images) == markdown.count("![Figure ") == 8
     for source, name in zip(
         page.images, re.findall(r"!\[Figure \d+\]\(([^)]+)\)", markdown), strict=True
     ):

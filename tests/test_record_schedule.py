@@ -122,7 +122,7 @@ def test_remove_beyond_deletes_only_this_base_seeds_later_episodes(tmp_path: Pat
 def test_a_knot_that_a_later_step_loses_is_not_counted_as_tied() -> None:
     from knotlog.recorder.progress import StepTally
     from knotlog.recorder.records import StepResult
-    from knotlog.recorder.settings import LABEL_FAILURE
+    from knotlog.schemas.labels import LABEL_FAILURE
 
     def step(episode: int, n: int, label: str, overhand: bool) -> StepResult:
         return StepResult(episode, n, "tighten", label, "ok", "", "", overhand, 0, 1)

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from knotlog.analysis.evaluate.out_of_fold import FAILURE, OutOfFold
+from knotlog.analysis.evaluate.out_of_fold import OutOfFold
+from knotlog.schemas.labels import LABEL_FAILURE as FAILURE
 
 PRECISIONS = (0.8, 0.9)
 BINS = 10

@@ -14,8 +14,9 @@ from sklearn.metrics import precision_recall_curve, roc_curve
 
 from knotlog.analysis import feature_kinds
 from knotlog.analysis.evaluate.failure_detection import BINS, FeatureSetDetection
-from knotlog.analysis.evaluate.out_of_fold import FAILURE, OutOfFold
+from knotlog.analysis.evaluate.out_of_fold import OutOfFold
 from knotlog.analysis.evaluate.plots import colour, save_png
+from knotlog.schemas.labels import LABEL_FAILURE as FAILURE
 
 
 def _label(oof: OutOfFold, value: float | None, what: str) -> str:

@@ -24,10 +24,10 @@ from knotlog.analysis.evaluate.settings import EvaluationSettings
 from knotlog.analysis.learn.dataset import Dataset
 from knotlog.analysis.model import ovo
 from knotlog.analysis.model.calibration import platt_sigmoids
+from knotlog.schemas.labels import LABEL_FAILURE as FAILURE
 
 # The label of a step whose post-condition failed (schemas/knotlog/step_result.proto;
 # the recorder spells it `LABEL_FAILURE`).
-FAILURE = "failure"
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from knotlog.analysis.evaluate.provenance import Provenance, provenance_lines
 from knotlog.analysis.evaluate.summary import summary_lines
 from knotlog.analysis.feature_kinds import title as _title
 from knotlog.analysis.learn.solvers import LIBLINEAR, LIBSVM
+from knotlog.schemas.labels import LABEL_FAILURE
 
 FITTED_BY = {
     LIBSVM: "fitted by LIBSVM (exact C-SVC on a Gram matrix; see Method).",
@@ -230,7 +231,9 @@ def _classes(result: Evaluation, captions: Captions) -> list[str]:
         "Steps of each label in the dataset (each step counted once).",
         ("label", "steps", "share"),
     )
-    for label, n in sorted(result.class_counts.items(), key=lambda kv: (kv[0] == "failure", kv[0])):
+    for label, n in sorted(
+        result.class_counts.items(), key=lambda kv: (kv[0] == LABEL_FAILURE, kv[0])
+    ):
         lines.append(f"| {label} | {n} | {_pct(n / result.n_steps)} |")
     lines.append("")
     return lines

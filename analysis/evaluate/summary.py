@@ -4,20 +4,10 @@ from the `Evaluation`, so they say what its tables say."""
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
-
 from knotlog.analysis.evaluate.evaluation import Evaluation
+from knotlog.analysis.evaluate.failure_detection import FeatureSetDetection
 from knotlog.analysis.feature_kinds import title
-
-FAILURE = "failure"
-
-
-@runtime_checkable
-class SummaryLine(Protocol):
-    """What a section gives the summary: its one line (a `failure_detection` section of
-    an `Evaluation` that has one gives the failure-detection line)."""
-
-    def summary_line(self) -> str: ...
+from knotlog.schemas.labels import LABEL_FAILURE as FAILURE
 
 
 def summary_lines(result: Evaluation) -> list[str]:
@@ -71,10 +61,8 @@ def _paired(result: Evaluation) -> str:
 
 
 def _failures(result: Evaluation) -> str:
-    # The failure-detection section, once an evaluation has one, speaks for itself.
-    detection = getattr(result, "failure_detection", None)
-    if isinstance(detection, SummaryLine):
-        return detection.summary_line()
+    if result.failure_detection:
+        return " ".join(_detected(d) for d in result.failure_detection.values())
     recalls = [
         f"{title(name)} {r.recall[FAILURE]:.2f}"
         for name, r in result.nested.items()
@@ -86,6 +74,23 @@ def _failures(result: Evaluation) -> str:
         "failure recall (share of failure steps predicted failure, nested out-of-fold): "
         + ", ".join(recalls)
         + "."
+    )
+
+
+def _detected(d: FeatureSetDetection) -> str:
+    """One feature set's failure detection: over all primitives, and the primitives whose
+    failures it flags at precision 0.8 (out-of-fold, pooled over the repeats)."""
+    auroc = "-" if d.all.auroc is None else f"{d.all.auroc:.2f}"
+    caught = [
+        f"{primitive} {v.recall_at_precision_80:.2f}"
+        for primitive, v in d.by_attempted.items()
+        if v.recall_at_precision_80 > 0
+    ]
+    which = ", ".join(caught) if caught else "none"
+    return (
+        f"{title(d.feature_set)}: AUROC {auroc} and recall {d.all.recall_at_precision_80:.2f} "
+        f"at precision 0.8 over all primitives; primitives whose failures it flags at "
+        f"precision 0.8 (recall): {which}."
     )
 
 

@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.labels import LABEL_FAILURE
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ def line(key: int, step: StepResult, prediction: Prediction | None) -> str:
 def level(step: StepResult, prediction: Prediction | None) -> str:
     """TextLog level: WARN for a failed step or a wrong prediction, else INFO."""
     wrong = prediction is not None and prediction.label != step.label
-    return "WARN" if step.label == "failure" or wrong else "INFO"
+    return "WARN" if step.label == LABEL_FAILURE or wrong else "INFO"
 
 
 def card(key: int, seed: int, step: StepResult, prediction: Prediction | None) -> str:

@@ -21,6 +21,7 @@ import rerun as rr
 from knotlog.analysis.review import palette, texts
 from knotlog.analysis.review.columns import Sender
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.labels import LABEL_FAILURE
 
 STRIP_PATH, CONFIDENCE_PATH = "/verdicts", "/confidence"
 ATTEMPTED_ROW, LABEL_ROW, PREDICTION_ROW = 2.0, 1.0, 0.0  # the strip's rows, as y values
@@ -46,7 +47,7 @@ def _attempted(primitive: str) -> Style:
 
 
 def _label(step: StepResult) -> Style:
-    if step.label == "failure":
+    if step.label == LABEL_FAILURE:
         return Style(f"{STRIP_PATH}/label/failure", "label: failure", palette.FAILURE, "cross", 7.0)
     path = f"{STRIP_PATH}/label/success"
     return Style(path, "label: success", palette.SUCCESS, "square", STRIP_MARKER_SIZE)

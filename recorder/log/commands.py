@@ -26,6 +26,7 @@ from knotlog.schemas.episode_file import (
     step_results,
 )
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult as StepResultMessage
+from knotlog.schemas.labels import LABEL_FAILURE
 from knotlog.schemas.topic_summaries import TopicSummary, topic_summaries
 
 if TYPE_CHECKING:
@@ -171,7 +172,7 @@ def describe(log: EpisodeFile) -> list[str]:
     meta = log.metadata
     columns = log.columns([topics.STEP_RESULT, topics.EPISODE_INFO])
     results = step_results(columns)
-    failures = sum(r.label == "failure" for r in results)
+    failures = sum(r.label == LABEL_FAILURE for r in results)
     knot = "yes" if results and results[-1].overhand else "no"
     infos = episode_infos(columns)
     episode = infos[-1] if infos else None
