@@ -98,10 +98,13 @@ def test_the_documented_query_gives_report_jsons_failure_detection_to_the_bit(
     evaluated: tuple[Path, dict[str, Any]],
 ) -> None:
     db, report = evaluated
-    text = (REPO / "docs" / "evaluation.md").read_text()
-    query = re.search(r"<!-- failure-detection-query -->\n```sql\n(.*?)```", text, re.S)
-    assert query is not None
-    answered = rows(db, query.group(1))
+    marked = r"<!-- failure-detection-query -->\n```sql\n(.*?)```"
+    queries = [
+        re.findall(marked, (REPO / page).read_text(), re.S)
+        for page in ("README.md", "docs/evaluation.md")
+    ]
+    assert len(queries[0]) == 1 and queries[0] == queries[1]  # the README's is the docs'
+    answered = rows(db, queries[0][0])
     expected = report["failure_detection"]["feature_sets"]["tsc"]["by_attempted"]
     assert [r["attempted"] for r in answered] == sorted(expected) == sorted(PRIMITIVES)
     for r in answered:
