@@ -25,9 +25,10 @@ from knotlog.recorder.environment import Environment
 from knotlog.recorder.memory import Memory
 from knotlog.recorder.policy import choose_primitive, perceive
 from knotlog.recorder.primitives import NAMES, REGISTRY, Variation
-from knotlog.recorder.settings import LABEL_FAILURE, EpisodeSettings
+from knotlog.recorder.settings import EpisodeSettings
 from knotlog.recorder.topology import Topology, analyse
 from knotlog.recorder.trajectory import StepPlan
+from knotlog.schemas.labels import LABEL_FAILURE
 
 NOMINAL_EPISODES = 20  # the first episodes of base seed 0, at noise 0
 # Measured over 200 nominal episodes (base seeds 0 and 1, docs/simulator.md#measured): the
