@@ -23,6 +23,7 @@ from typing import Any
 
 from knotlog.core.cli import positive_int, warn
 from knotlog.core.errors import KnotlogError
+from knotlog.core.progress import ProgressMode, Status
 from knotlog.core.terminal import one_line
 
 LOCAL = "local"  # `--ray` with no address (or this one): a Ray instance started for the run
@@ -110,10 +111,13 @@ class RaySession:
 
 
 @contextmanager
-def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RaySession]:
+def ray_session(
+    address: str, *, local_cpus: int | None = None, progress: ProgressMode | None = None
+) -> Iterator[RaySession]:
     """Connect to the cluster at `address` (or start a local instance of `local_cpus`
     CPUs, `--workers`' K: `instance_cpus`), check that its workers import the same knotlog,
-    and disconnect at the end.
+    and disconnect at the end. With `progress`, a spinner shows while that takes (a few
+    seconds; none when the caller shows its own).
 
     Raises
     ------
@@ -131,14 +135,17 @@ def ray_session(address: str, *, local_cpus: int | None = None) -> Iterator[RayS
     else:
         options["address"] = address
     where = "a local Ray instance" if address == LOCAL else f"the Ray cluster at {address}"
-    _check_answers(address, where)
-    try:
-        ray.init(**options)
-    except Exception as e:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
-        raise KnotlogError(f"--ray: cannot connect to {where}: {one_line(e)}") from None
+    waiting = Status(progress or "never", f"ray: connecting to {where}")
+    with waiting:
+        _check_answers(address, where)
+        try:
+            ray.init(**options)
+        except Exception as e:  # Ray raises ConnectionError, RuntimeError, ValueError, ...
+            raise KnotlogError(f"--ray: cannot connect to {where}: {one_line(e)}") from None
     with _quiet_error_channel():
         try:
-            _check_workers(ray, where)
+            with waiting:
+                _check_workers(ray, where)
             total = int(ray.cluster_resources().get("CPU", 0))
             if total < 1:
                 raise KnotlogError(f"--ray: {where} has no CPUs to run tasks on")

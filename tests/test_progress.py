@@ -159,3 +159,17 @@ def test_review_shows_a_spinner_until_it_has_written_the_recording(
     assert done.code == 0, done.err
     assert done.out.startswith(f"wrote {rrd}")
     assert any(f"review: reading {episode} into a recording · " in x for x in shown(done.err))
+
+
+def test_record_on_ray_shows_a_spinner_while_it_connects(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pytest.importorskip("ray")
+    monkeypatch.setenv("COLUMNS", "300")
+    out = tmp_path / "logs"  # nothing answers at port 1: refused before Ray starts
+    args = ("record", "--out", str(out), "--episodes", "1", "--ray", "127.0.0.1:1")
+    done = knotlog(capsys, *args, "--progress", "always")
+    assert done.code == 1 and not out.exists()
+    connecting = "ray: connecting to the Ray cluster at 127.0.0.1:1 · "
+    assert any(connecting in line for line in shown(done.err))
+    assert shown(done.err)[-1].startswith("knotlog: --ray: cannot connect to the Ray cluster at ")

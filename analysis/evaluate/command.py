@@ -36,7 +36,9 @@ def run_evaluate(args: argparse.Namespace, *, waiting: Status) -> int:
     if args.ray is None:
         result = evaluate(data, settings, progress=args.progress)
     else:
-        with cluster.ray_session(args.ray, local_cpus=args.workers) as session:
+        with cluster.ray_session(
+            args.ray, local_cpus=args.workers, progress=args.progress
+        ) as session:
             result = evaluate(data, settings, progress=args.progress, ray=session)
     out_dir: Path = args.out or db_path.parent / "report"
     with Status(args.progress, f"evaluate: writing the report into {out_dir}"):

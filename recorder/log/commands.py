@@ -62,7 +62,7 @@ def record(args: argparse.Namespace) -> int:
     from knotlog.core.cluster import ray_session
 
     dataset.refuse(out, resume=args.resume, overwrite=args.overwrite)  # before Ray starts
-    with ray_session(args.ray, local_cpus=args.workers) as session:
+    with ray_session(args.ray, local_cpus=args.workers, progress=args.progress) as session:
         return _record(args, config, session=session)
 
 
