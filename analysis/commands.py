@@ -91,7 +91,8 @@ def add_index_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_index(args: argparse.Namespace) -> int:
-    from knotlog.analysis.index import indexer
+    with Status(args.progress, "index: starting"):  # DuckDB and the decoders: a second
+        from knotlog.analysis.index import indexer
 
     roots = [Path(p) for p in args.logdirs] or [Path(DEFAULT_LOGDIR)]
     if not args.logdirs and not roots[0].exists():

@@ -73,7 +73,6 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_train(args: argparse.Namespace) -> int:
     from knotlog.analysis.model import modelfile
-    from knotlog.analysis.model.train import train
 
     started = time.perf_counter()
     db_path: Path = args.db
@@ -83,6 +82,8 @@ def run_train(args: argparse.Namespace) -> int:
         raise KnotlogError(f"--out {out}: is a folder; give the model file's name")
     settings = EvaluationSettings(seed=args.seed, solver=args.solver)
     with Status(args.progress, f"train: loading the {kind} features of {db_path} and fitting"):
+        from knotlog.analysis.model.train import train  # scikit-learn: a second to import
+
         trained = train(db_path, kind, args.C, settings)
     model = trained.model
     digest = modelfile.save(model, out)
@@ -134,14 +135,15 @@ def add_predict_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run_predict(args: argparse.Namespace) -> int:
-    from knotlog.analysis import query
-    from knotlog.analysis.model import modelfile, prediction
-    from knotlog.analysis.model.in_sample import IN_SAMPLE
-
     if args.episodes and args.db is not None:
         print(f"{PROG}: error: give EPISODE files or --db, not both", file=sys.stderr)
         return 2
-    model = modelfile.load(args.model)
+    with Status(args.progress, f"predict: reading {args.model}"):  # the imports take a second
+        from knotlog.analysis import query
+        from knotlog.analysis.model import modelfile, prediction
+        from knotlog.analysis.model.in_sample import IN_SAMPLE
+
+        model = modelfile.load(args.model)
     started = time.perf_counter()
     summary: list[str] = []
     held_out: list[str] = []
