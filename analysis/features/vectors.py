@@ -137,9 +137,8 @@ class CsrAssembler:
         positions = (np.arange(len(values)) - np.repeat(starts[:-1], sizes)).astype(np.int32)
         in_sparse_row = np.repeat(~dense, sizes)
         stored = pc.list_flatten(indices_col).to_numpy(zero_copy_only=False)
-        if len(stored) != int(in_sparse_row.sum()) or not np.all(lengths == n_values):
-            raise ValueError("vectors differ in length")
-        if np.any(sizes[dense] != n_values):
+        wrong_length = np.any(lengths != n_values) or np.any(sizes[dense] != n_values)
+        if wrong_length or len(stored) != int(in_sparse_row.sum()):
             raise ValueError("vectors differ in length")
         positions[in_sparse_row] = stored
         if len(positions) and (positions.min() < 0 or positions.max() >= n_values):
