@@ -74,8 +74,8 @@ test-all *ARGS:
 
 # ruff, and mypy --strict on the one import package (`knotlog`, as pyproject.toml says).
 lint:
-    {{venv}}/bin/ruff check knotlog core schemas recorder analysis tests bench
-    {{venv}}/bin/ruff format --check knotlog core schemas recorder analysis tests bench
+    {{venv}}/bin/ruff check knotlog core schemas recorder analysis guard tests bench
+    {{venv}}/bin/ruff format --check knotlog core schemas recorder analysis guard tests bench
     {{venv}}/bin/mypy
 
 # Benchmarks: print tables, write bench/results/*.json; bench.page makes docs/performance.md.

@@ -1,7 +1,9 @@
 """The `knotlog` program: one argparse parser with a subcommand per `Command`.
 
 Every layer's commands are registered the same one way: each module in `COMMAND_MODULES`
-holds a `COMMANDS` list, added here in this order (`knotlog --help` shows them so).
+holds a `COMMANDS` list, added here in this order (`knotlog --help` shows them so), after
+the recorder's, which are made with what opens `--guard`'s model (`knotlog.guard`): the
+recorder reads no model file, and this program is where the layers meet.
 """
 
 from __future__ import annotations
@@ -20,9 +22,10 @@ from knotlog.analysis.review import commands as review_commands
 from knotlog.core.cli import PROG, Command, Example, KnotlogArgumentParser
 from knotlog.core.errors import KnotlogError
 from knotlog.core.terminal import OutputError, guarded_stdout, one_line
+from knotlog.guard import commands as guard_commands
 from knotlog.recorder import commands as recorder_commands
 
-COMMAND_MODULES = (recorder_commands, analysis_commands, model_commands, review_commands)
+COMMAND_MODULES = (analysis_commands, model_commands, review_commands, guard_commands)
 # The start of the pipeline `just demo` runs; each command's --help has its own examples.
 EXAMPLES = (
     Example("knotlog record --steps 300 --workers 2", "record 300 steps into logs/default"),
@@ -39,7 +42,8 @@ def _package_version() -> str:
 
 
 def all_commands() -> list[Command]:
-    return [command for module in COMMAND_MODULES for command in module.COMMANDS]
+    recorder = recorder_commands.commands(open_guard=guard_commands.open_guard)
+    return [*recorder, *(command for module in COMMAND_MODULES for command in module.COMMANDS)]
 
 
 def build_parser(commands: Sequence[Command] | None = None) -> KnotlogArgumentParser:

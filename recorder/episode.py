@@ -11,7 +11,8 @@ from collections.abc import Generator, Iterator
 import numpy as np
 
 from knotlog.recorder.environment import Environment
-from knotlog.recorder.policy import Policy, ScriptedPolicy, Stop
+from knotlog.recorder.guard import GuardSpec, make_policy
+from knotlog.recorder.policy import Policy, Stop
 from knotlog.recorder.records import StepRecord, StepResult
 from knotlog.recorder.settings import EpisodeSettings
 from knotlog.schemas.labels import LABEL_FAILURE
@@ -51,10 +52,12 @@ def run_episode(
     *,
     images: bool = False,
     policy: Policy | None = None,
+    guard: GuardSpec | None = None,
 ) -> EpisodeRun:
     """Each finished step of the episode with this seed, acted by `policy` (by default
-    the scripted one) until it stops or `settings.max_steps` steps ran."""
-    agent: Policy = policy if policy is not None else ScriptedPolicy(seed, settings)
+    the scripted one, guarded by `guard` when given) until it stops or
+    `settings.max_steps` steps ran."""
+    agent: Policy = policy if policy is not None else make_policy(seed, settings, guard)
     return EpisodeRun(_steps(seed, settings, agent, images=images))
 
 
@@ -91,6 +94,7 @@ def _steps(
                     overhand=after.topology.overhand,
                     start_time_ns=start_ns,
                     end_time_ns=env.time_ns,
+                    guard=action.guard,
                 ),
                 scene_points_in_world=observation.points_in_world,
                 gripper_samples=tuple(trace.gripper_samples),
@@ -111,6 +115,7 @@ def iter_episodes(
     steps: int | None,
     episodes: int | None,
     images: bool = False,
+    guard: GuardSpec | None = None,
 ) -> Iterator[tuple[int, Iterator[StepRecord]]]:
     """Episodes in seed order, until `episodes` ran or they hold at least `steps` steps."""
     total = 0
@@ -121,7 +126,7 @@ def iter_episodes(
         counted: list[int] = []
 
         def counting(seed: int = seed, counted: list[int] = counted) -> Iterator[StepRecord]:
-            for record in run_episode(seed, settings, images=images):
+            for record in run_episode(seed, settings, images=images, guard=guard):
                 counted.append(1)
                 yield record
 

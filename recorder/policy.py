@@ -20,6 +20,7 @@ from knotlog.recorder import perception
 from knotlog.recorder.exceptions import PlanningError
 from knotlog.recorder.memory import Memory
 from knotlog.recorder.primitives import SEQUENCE, Plan, Primitive, Scene, Variation
+from knotlog.recorder.records import GuardChoice
 from knotlog.recorder.settings import EpisodeSettings
 from knotlog.recorder.topology import Topology, analyse
 from knotlog.recorder.trajectory import StepPlan
@@ -51,6 +52,7 @@ class Action:
     variation: Variation
     scene: Scene
     plan: Plan
+    guard: GuardChoice | None = None  # what the guard chose (`knotlog.recorder.guard`)
 
     def step_plan(self) -> StepPlan:
         return StepPlan(self.primitive.name, self.plan.trajectories)
@@ -71,6 +73,7 @@ STOP_REASONS = (
     "tangled",  # straighten failed to lay out a tangle a failure left
     "no_primitive",  # the rope is in no state a primitive starts from
     "cannot_plan",  # the chosen primitive found nothing to act on
+    "guard_gave_up",  # no candidate cleared the guard's --threshold (knotlog.recorder.guard)
 )
 
 
@@ -173,14 +176,20 @@ class ScriptedPolicy:
         index = choose_primitive(self.progress, self.last_failed, scene.topology, readable=can_read)
         if index is None:
             return Stop(self._why_nothing_fits(can_read))
-        primitive = SEQUENCE[index]
+        action = self.plan_step(step, SEQUENCE[index], scene)
+        if isinstance(action, Action):
+            self.progress = index
+        return action
+
+    def plan_step(self, step: int, primitive: Primitive, scene: Scene) -> Action | Stop:
+        """The chosen primitive's plan for this step, with the variation drawn first from
+        the step's stream (the guarded policy draws several and picks one)."""
         rng = step_rng(self.seed, step)
         variation = draw_variation(rng, self.settings.noise)
         try:
             plan = primitive.plan(scene, self.memory, variation, rng)
         except PlanningError:
             return Stop("cannot_plan")
-        self.progress = index
         return Action(step, primitive, variation, scene, plan)
 
     def _why_nothing_fits(self, can_read: bool) -> str:

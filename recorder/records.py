@@ -13,6 +13,23 @@ from knotlog.recorder.primitives.base import Plan, Variation
 
 
 @dataclass(frozen=True)
+class GuardChoice:
+    """What the guarded policy chose for a step, before it ran (`knotlog.recorder.guard`)."""
+
+    chosen: int  # the candidate that ran: 0 is the one an unguarded robot runs
+    predicted: str  # the model's label for it
+    probability: float  # the model's probability that it accomplishes the attempted primitive
+    candidate_probabilities: tuple[float, ...]  # per candidate drawn; NaN: could not be planned
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "guard_chosen": self.chosen,
+            "guard_predicted": self.predicted,
+            "guard_probability": self.probability,
+        }
+
+
+@dataclass(frozen=True)
 class StepResult:
     episode: int  # the episode's seed
     step: int
@@ -24,8 +41,11 @@ class StepResult:
     overhand: bool
     start_time_ns: int
     end_time_ns: int
+    guard: GuardChoice | None = None  # None: the robot ran unguarded
 
     def as_dict(self) -> dict[str, object]:
+        """The outcome's fields (the guard's too, when the robot ran guarded)."""
+        guard = self.guard.as_dict() if self.guard is not None else {}
         return {
             "episode": self.episode,
             "step": self.step,
@@ -35,6 +55,7 @@ class StepResult:
             "crossings_before": self.crossings_before,
             "crossings_after": self.crossings_after,
             "overhand": self.overhand,
+            **guard,
         }
 
 

@@ -37,6 +37,10 @@ METADATA_KEYS = (
     "camera_intrinsics",  # CameraIntrinsics as JSON, with K (3x3) and P (3x4) row-major
     "camera_pose",  # world -> camera: position and xyzw orientation, as JSON
 )
+# Keys a file holds only when they apply: `guard` (the guard the robot ran with, as JSON:
+# the model's SHA-256 and feature kind, the candidates K and the threshold) only in files
+# recorded with `--guard`, so an unguarded file is what it was before the key existed.
+OPTIONAL_METADATA_KEYS = ("guard",)
 # Keys that differ from episode to episode of one recording; `--resume` compares the rest,
 # `platform` too: a recording completed on another platform would not be reproducible.
 PER_EPISODE_KEYS = frozenset({"seed", "index"})

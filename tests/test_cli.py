@@ -60,8 +60,15 @@ class FakeEpisodes:
         self.calls: list[tuple[int, EpisodeSettings, int | None, int | None]] = []
 
     def __call__(
-        self, base_seed: int, settings: EpisodeSettings, *, steps: int | None, episodes: int | None
+        self,
+        base_seed: int,
+        settings: EpisodeSettings,
+        *,
+        steps: int | None,
+        episodes: int | None,
+        guard: object = None,
     ) -> Iterator[tuple[int, Iterator[StepRecord]]]:
+        assert guard is None
         self.calls.append((base_seed, settings, steps, episodes))
         for index in range(2):
             seed = base_seed * 100_000 + index

@@ -26,10 +26,17 @@ LAYERS: dict[str, frozenset[str]] = {
     "schemas": frozenset({"core"}),
     "recorder": frozenset({"core", "schemas"}),
     "analysis": frozenset({"core", "schemas"}),
-    "cli": frozenset({"core", "schemas", "recorder", "analysis"}),
+    "guard": frozenset({"core", "schemas", "recorder", "analysis"}),
+    "cli": frozenset({"core", "schemas", "recorder", "analysis", "guard"}),
 }
-FOLDERS = {"core": "core", "schemas": "schemas", "recorder": "recorder", "analysis": "analysis"}
-OLD_TOP_LEVEL = ("recorder", "analysis", "schemas", "core")
+FOLDERS = {
+    "core": "core",
+    "schemas": "schemas",
+    "recorder": "recorder",
+    "analysis": "analysis",
+    "guard": "guard",
+}
+OLD_TOP_LEVEL = ("recorder", "analysis", "schemas", "core", "guard")
 
 
 @dataclass(frozen=True)

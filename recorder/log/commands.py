@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from knotlog.core.cli import PROG
+from knotlog.core.progress import ProgressMode
 from knotlog.core.terminal import one_line, printable
 from knotlog.core.text_table import aligned
 from knotlog.recorder.episode_options import episode_settings, step_target
@@ -31,6 +33,7 @@ from knotlog.schemas.topic_summaries import TopicSummary, topic_summaries
 
 if TYPE_CHECKING:
     from knotlog.core.cluster import RaySession
+    from knotlog.recorder.guard import GuardSpec
     from knotlog.recorder.records import StepResult
 
 
@@ -54,16 +57,37 @@ def _outcome(message: StepResultMessage) -> StepResult:
 # -- knotlog record ----------------------------------------------------------------------
 
 
-def record(args: argparse.Namespace) -> int:
+@dataclass(frozen=True, kw_only=True)
+class RecordRun:
+    """How one recording runs: how much, on how many workers, over what is in `out`."""
+
+    steps: int | None
+    episodes: int | None
+    workers: int = 1
+    resume: bool = False
+    overwrite: bool = False
+    progress: ProgressMode = "auto"
+
+
+def record(args: argparse.Namespace, *, guard: GuardSpec | None = None) -> int:
+    """`knotlog record`; its robot guarded by `guard` when given (`--guard`)."""
     out = Path(args.out)
-    config = RecordConfig(out, args.seed, episode_settings(args), images=args.images)
+    config = RecordConfig(out, args.seed, episode_settings(args), images=args.images, guard=guard)
+    run = RecordRun(
+        steps=step_target(args),
+        episodes=args.episodes,
+        workers=args.workers or 1,
+        resume=args.resume,
+        overwrite=args.overwrite,
+        progress=args.progress,
+    )
     if args.ray is None:
-        return _record(args, config, session=None)
+        return record_run(config, run, session=None)
     from knotlog.core.cluster import ray_session
 
     dataset.refuse(out, resume=args.resume, overwrite=args.overwrite)  # before Ray starts
     with ray_session(args.ray, local_cpus=args.workers, progress=args.progress) as session:
-        return _record(args, config, session=session)
+        return record_run(config, run, session=session)
 
 
 def _expected_metadata(config: RecordConfig, session: RaySession | None) -> dict[str, str]:
@@ -90,16 +114,20 @@ def _pool(config: RecordConfig, *, workers: int, session: RaySession | None) -> 
     return RayPool(session, config)
 
 
-def _record(args: argparse.Namespace, config: RecordConfig, *, session: RaySession | None) -> int:
-    out, steps = config.out, step_target(args)
-    dataset.prepare(out, resume=args.resume, overwrite=args.overwrite)
+def record_run(config: RecordConfig, run: RecordRun, *, session: RaySession | None) -> int:
+    """Record `config`'s episodes as `run` says, on `session` when given, and print the
+    summary (`knotlog record`, and each run of `knotlog guard-study`)."""
+    out, steps = config.out, run.steps
+    dataset.prepare(out, resume=run.resume, overwrite=run.overwrite)
     results: dict[int, list[StepResult]] = {}
-    if args.resume and dataset.episode_files(out):
+    if run.resume and dataset.episode_files(out):
         expected = _expected_metadata(config, session)
-        found = dataset.finished_episodes(out, base_seed=args.seed, expected_metadata=expected)
+        found = dataset.finished_episodes(
+            out, base_seed=config.base_seed, expected_metadata=expected
+        )
         results = {i: [_outcome(m) for m in found[i]] for i in found}
     schedule = Schedule(
-        steps=steps, episodes=args.episodes, finished={i: len(r) for i, r in results.items()}
+        steps=steps, episodes=run.episodes, finished={i: len(r) for i, r in results.items()}
     )
     tally = StepTally()
     resumed = set(results)
@@ -112,9 +140,9 @@ def _record(args: argparse.Namespace, config: RecordConfig, *, session: RaySessi
     progress = StepProgress(
         tally,
         total_steps=steps,
-        total_episodes=args.episodes,
+        total_episodes=run.episodes,
         max_steps=config.settings.max_steps,
-        mode=args.progress,
+        mode=run.progress,
         description="recording",
     )
 
@@ -128,11 +156,11 @@ def _record(args: argparse.Namespace, config: RecordConfig, *, session: RaySessi
 
     try:
         with progress:
-            pool = _pool(config, workers=args.workers or 1, session=session)
+            pool = _pool(config, workers=run.workers, session=session)
             last = record_scheduled(schedule, pool, on_step=on_step, on_done=on_done)
     finally:
         dataset.remove_partials(out)  # an interrupted episode; complete files stay
-    dataset.remove_beyond(out, base_seed=args.seed, last_index=last)
+    dataset.remove_beyond(out, base_seed=config.base_seed, last_index=last)
     kept = StepTally(started=tally.started)
     for index in range(last + 1):
         for result in results[index]:

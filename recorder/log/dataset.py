@@ -93,7 +93,9 @@ def finished_episodes(
                 "use another --out, or --overwrite"
             )
         with EpisodeFile.open(path, finished=True) as log:
-            for key, value in expected_metadata.items():
+            keys = [*expected_metadata, *topics.OPTIONAL_METADATA_KEYS]
+            for key in dict.fromkeys(keys):
+                value = expected_metadata.get(key)
                 if key in topics.PER_EPISODE_KEYS or log.metadata.get(key) == value:
                     continue
                 change = difference(key, log.metadata.get(key), value)
@@ -109,11 +111,13 @@ def finished_episodes(
     return found
 
 
-def difference(key: str, recorded: str | None, now: str) -> str:
+def difference(key: str, recorded: str | None, now: str | None) -> str:
     """How a metadata value differs, in a few words: for JSON objects the fields that
     differ (`platform.numpy '2.3.5', now '2.4.6'`), else the two values."""
     if recorded is None:
         return f"{key} not recorded"
+    if now is None:
+        return f"{key} recorded, now none"
     try:
         old, new = json.loads(recorded), json.loads(now)
     except ValueError:

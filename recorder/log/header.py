@@ -34,6 +34,8 @@ class EpisodeHeader:
     rope_params: Mapping[str, object]
     gripper_params: Mapping[str, object]
     physics_params: Mapping[str, object]
+    # What `--guard` ran with (GuardSpec.metadata()); None: unguarded, and no `guard` key.
+    guard: Mapping[str, object] | None = None
     software_version: str = __version__
     schema_version: int = SCHEMA_VERSION
 
@@ -70,4 +72,6 @@ class EpisodeHeader:
             **self.camera_json(),
         }
         assert tuple(data) == topics.METADATA_KEYS
+        if self.guard is not None:
+            data["guard"] = compact_json(dict(self.guard))
         return data

@@ -164,7 +164,7 @@ def gripper_state(sample: GripperSample) -> GripperState:
 
 
 def step_result(result: StepOutcome) -> StepResult:
-    return StepResult(
+    message = StepResult(
         episode_seed=result.episode,
         index=result.step,
         attempted=result.attempted,
@@ -176,6 +176,15 @@ def step_result(result: StepOutcome) -> StepResult:
         start_time_ns=result.start_time_ns,
         end_time_ns=result.end_time_ns,
     )
+    if result.guard is not None:
+        g = message.guard
+        g.chosen, g.predicted, g.probability = (
+            result.guard.chosen,
+            result.guard.predicted,
+            result.guard.probability,
+        )
+        g.candidate_probabilities.extend(result.guard.candidate_probabilities)
+    return message
 
 
 def step_plan(

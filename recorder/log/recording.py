@@ -19,6 +19,7 @@ from knotlog.recorder.log.writer import EpisodeWriter
 from knotlog.schemas import topics
 
 if TYPE_CHECKING:
+    from knotlog.recorder.guard import GuardSpec
     from knotlog.recorder.records import StepResult
     from knotlog.recorder.settings import EpisodeSettings
 
@@ -32,6 +33,7 @@ class RecordConfig:
     settings: EpisodeSettings
     images: bool = False
     fsync: bool = True
+    guard: GuardSpec | None = None  # --guard: the model the robot asks before it moves
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,7 @@ def episode_header(config: RecordConfig, index: int) -> EpisodeHeader:
         rope_params=asdict(RopeParams()),
         gripper_params=asdict(GripperParams()),
         physics_params=asdict(PhysicsParams()),
+        guard=config.guard.metadata() if config.guard is not None else None,
     )
 
 
@@ -83,7 +86,7 @@ def record_episode(
     header = episode_header(config, index)
     writer = EpisodeWriter(episode_path(config, header.seed), header=header, fsync=config.fsync)
     steps = 0
-    run = run_episode(header.seed, config.settings, images=config.images)
+    run = run_episode(header.seed, config.settings, images=config.images, guard=config.guard)
     with writer:
         for record in run:
             writer.write_step(record)  # flushed: at most the next step is lost

@@ -190,6 +190,7 @@ class EpisodeWriter:
             overhand=self._overhand,
             end_time_ns=self._end_time_ns,
             end_reason=self.end_reason,
+            guard_json=meta.get("guard", ""),
         )
 
 

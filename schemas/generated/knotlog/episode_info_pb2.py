@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1aknotlog/episode_info.proto\x12\x07knotlog\"\xe1\x02\n\x0b\x45pisodeInfo\x12\x0c\n\x04seed\x18\x01 \x01(\x04\x12\x11\n\tbase_seed\x18\x02 \x01(\x04\x12\r\n\x05index\x18\x03 \x01(\r\x12\x18\n\x10software_version\x18\x04 \x01(\t\x12\x16\n\x0eschema_version\x18\x05 \x01(\r\x12\x1d\n\x15\x65pisode_settings_json\x18\x06 \x01(\t\x12\x18\n\x10rope_params_json\x18\x07 \x01(\t\x12\x1b\n\x13gripper_params_json\x18\x08 \x01(\t\x12\x1b\n\x13physics_params_json\x18\t \x01(\t\x12\x13\n\x0b\x63\x61mera_json\x18\n \x01(\t\x12\x0e\n\x06images\x18\x0b \x01(\x08\x12\r\n\x05steps\x18\x0c \x01(\r\x12\x0e\n\x06labels\x18\r \x03(\t\x12\x10\n\x08overhand\x18\x0e \x01(\x08\x12\x13\n\x0b\x65nd_time_ns\x18\x0f \x01(\x04\x12\x12\n\nend_reason\x18\x10 \x01(\tb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x1aknotlog/episode_info.proto\x12\x07knotlog\"\xf5\x02\n\x0b\x45pisodeInfo\x12\x0c\n\x04seed\x18\x01 \x01(\x04\x12\x11\n\tbase_seed\x18\x02 \x01(\x04\x12\r\n\x05index\x18\x03 \x01(\r\x12\x18\n\x10software_version\x18\x04 \x01(\t\x12\x16\n\x0eschema_version\x18\x05 \x01(\r\x12\x1d\n\x15\x65pisode_settings_json\x18\x06 \x01(\t\x12\x18\n\x10rope_params_json\x18\x07 \x01(\t\x12\x1b\n\x13gripper_params_json\x18\x08 \x01(\t\x12\x1b\n\x13physics_params_json\x18\t \x01(\t\x12\x13\n\x0b\x63\x61mera_json\x18\n \x01(\t\x12\x0e\n\x06images\x18\x0b \x01(\x08\x12\r\n\x05steps\x18\x0c \x01(\r\x12\x0e\n\x06labels\x18\r \x03(\t\x12\x10\n\x08overhand\x18\x0e \x01(\x08\x12\x13\n\x0b\x65nd_time_ns\x18\x0f \x01(\x04\x12\x12\n\nend_reason\x18\x10 \x01(\t\x12\x12\n\nguard_json\x18\x11 \x01(\tb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -32,5 +32,5 @@ _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'knotlog.episode_info_pb2', 
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
   _globals['_EPISODEINFO']._serialized_start=40
-  _globals['_EPISODEINFO']._serialized_end=393
+  _globals['_EPISODEINFO']._serialized_end=413
 # @@protoc_insertion_point(module_scope)

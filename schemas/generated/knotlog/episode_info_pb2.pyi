@@ -43,6 +43,7 @@ class EpisodeInfo(_message.Message):
     OVERHAND_FIELD_NUMBER: _builtins.int
     END_TIME_NS_FIELD_NUMBER: _builtins.int
     END_REASON_FIELD_NUMBER: _builtins.int
+    GUARD_JSON_FIELD_NUMBER: _builtins.int
     seed: _builtins.int
     """The episode's seed: base_seed * 100000 + index."""
     base_seed: _builtins.int
@@ -65,8 +66,13 @@ class EpisodeInfo(_message.Message):
     """Simulation time of the end of the last step (0 when there was none)."""
     end_reason: _builtins.str
     """Why the episode ended: "knot_tied", "too_many_failures", "rope_not_found",
-    "unreadable", "no_primitive", "cannot_plan" (the policy stopped) or "max_steps";
-    empty in files written before this field, or by a writer that was not told.
+    "unreadable", "tangled", "no_primitive", "cannot_plan", "guard_gave_up" (the policy
+    stopped) or "max_steps"; empty in files written before this field, or by a writer that was not told.
+    """
+    guard_json: _builtins.str
+    """The guard the robot ran with (`--guard MODEL`), as the JSON of the `guard` key of the
+    file's `episode` metadata record: the model's SHA-256 and feature kind, the candidates K and the
+    threshold. Empty when it ran unguarded, and in files written before this field.
     """
     @_builtins.property
     def labels(self) -> _containers.RepeatedScalarFieldContainer[_builtins.str]: ...
@@ -89,10 +95,11 @@ class EpisodeInfo(_message.Message):
         overhand: _builtins.bool = ...,
         end_time_ns: _builtins.int = ...,
         end_reason: _builtins.str = ...,
+        guard_json: _builtins.str = ...,
     ) -> None: ...
     _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["base_seed", b"base_seed", "camera_json", b"camera_json", "end_reason", b"end_reason", "end_time_ns", b"end_time_ns", "episode_settings_json", b"episode_settings_json", "gripper_params_json", b"gripper_params_json", "images", b"images", "index", b"index", "labels", b"labels", "overhand", b"overhand", "physics_params_json", b"physics_params_json", "rope_params_json", b"rope_params_json", "schema_version", b"schema_version", "seed", b"seed", "software_version", b"software_version", "steps", b"steps"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["base_seed", b"base_seed", "camera_json", b"camera_json", "end_reason", b"end_reason", "end_time_ns", b"end_time_ns", "episode_settings_json", b"episode_settings_json", "gripper_params_json", b"gripper_params_json", "guard_json", b"guard_json", "images", b"images", "index", b"index", "labels", b"labels", "overhand", b"overhand", "physics_params_json", b"physics_params_json", "rope_params_json", b"rope_params_json", "schema_version", b"schema_version", "seed", b"seed", "software_version", b"software_version", "steps", b"steps"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 

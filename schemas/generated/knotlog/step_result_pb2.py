@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x19knotlog/step_result.proto\x12\x07knotlog\"\xd4\x01\n\nStepResult\x12\x14\n\x0c\x65pisode_seed\x18\x01 \x01(\x04\x12\r\n\x05index\x18\x02 \x01(\r\x12\x11\n\tattempted\x18\x03 \x01(\t\x12\r\n\x05label\x18\x04 \x01(\t\x12\x0e\n\x06reason\x18\x05 \x01(\t\x12\x18\n\x10\x63rossings_before\x18\x06 \x01(\t\x12\x17\n\x0f\x63rossings_after\x18\x07 \x01(\t\x12\x10\n\x08overhand\x18\x08 \x01(\x08\x12\x15\n\rstart_time_ns\x18\t \x01(\x04\x12\x13\n\x0b\x65nd_time_ns\x18\n \x01(\x04\x62\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x19knotlog/step_result.proto\x12\x07knotlog\"\xf9\x01\n\nStepResult\x12\x14\n\x0c\x65pisode_seed\x18\x01 \x01(\x04\x12\r\n\x05index\x18\x02 \x01(\r\x12\x11\n\tattempted\x18\x03 \x01(\t\x12\r\n\x05label\x18\x04 \x01(\t\x12\x0e\n\x06reason\x18\x05 \x01(\t\x12\x18\n\x10\x63rossings_before\x18\x06 \x01(\t\x12\x17\n\x0f\x63rossings_after\x18\x07 \x01(\t\x12\x10\n\x08overhand\x18\x08 \x01(\x08\x12\x15\n\rstart_time_ns\x18\t \x01(\x04\x12\x13\n\x0b\x65nd_time_ns\x18\n \x01(\x04\x12#\n\x05guard\x18\x0b \x01(\x0b\x32\x14.knotlog.GuardChoice\"f\n\x0bGuardChoice\x12\x0e\n\x06\x63hosen\x18\x01 \x01(\r\x12\x11\n\tpredicted\x18\x02 \x01(\t\x12\x13\n\x0bprobability\x18\x03 \x01(\x01\x12\x1f\n\x17\x63\x61ndidate_probabilities\x18\x04 \x03(\x01\x62\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -32,5 +32,7 @@ _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'knotlog.step_result_pb2', _
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
   _globals['_STEPRESULT']._serialized_start=39
-  _globals['_STEPRESULT']._serialized_end=251
+  _globals['_STEPRESULT']._serialized_end=288
+  _globals['_GUARDCHOICE']._serialized_start=290
+  _globals['_GUARDCHOICE']._serialized_end=392
 # @@protoc_insertion_point(module_scope)

@@ -3,8 +3,10 @@
 isort:skip_file
 knotlog schema version 1 (schemas.SCHEMA_VERSION). Field numbers are never reused."""
 
+from collections import abc as _abc
 from google.protobuf import descriptor as _descriptor
 from google.protobuf import message as _message
+from google.protobuf.internal import containers as _containers
 import builtins as _builtins
 import sys
 import typing as _typing
@@ -34,6 +36,7 @@ class StepResult(_message.Message):
     OVERHAND_FIELD_NUMBER: _builtins.int
     START_TIME_NS_FIELD_NUMBER: _builtins.int
     END_TIME_NS_FIELD_NUMBER: _builtins.int
+    GUARD_FIELD_NUMBER: _builtins.int
     episode_seed: _builtins.int
     """Seed of the episode the step belongs to."""
     index: _builtins.int
@@ -54,6 +57,13 @@ class StepResult(_message.Message):
     the rope had settled after it.
     """
     end_time_ns: _builtins.int
+    @_builtins.property
+    def guard(self) -> Global___GuardChoice:
+        """What the guard chose (`--guard MODEL`), unset when the robot ran unguarded. Added
+        after version 1's first files: a reader of those, or a reader from before this field,
+        sees the step as it was.
+        """
+
     def __init__(
         self,
         *,
@@ -67,11 +77,55 @@ class StepResult(_message.Message):
         overhand: _builtins.bool = ...,
         start_time_ns: _builtins.int = ...,
         end_time_ns: _builtins.int = ...,
+        guard: Global___GuardChoice | None = ...,
     ) -> None: ...
-    _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
+    _HasFieldArgType: _TypeAlias = _typing.Literal["guard", b"guard"]  # noqa: Y015
     def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
-    _ClearFieldArgType: _TypeAlias = _typing.Literal["attempted", b"attempted", "crossings_after", b"crossings_after", "crossings_before", b"crossings_before", "end_time_ns", b"end_time_ns", "episode_seed", b"episode_seed", "index", b"index", "label", b"label", "overhand", b"overhand", "reason", b"reason", "start_time_ns", b"start_time_ns"]  # noqa: Y015
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["attempted", b"attempted", "crossings_after", b"crossings_after", "crossings_before", b"crossings_before", "end_time_ns", b"end_time_ns", "episode_seed", b"episode_seed", "guard", b"guard", "index", b"index", "label", b"label", "overhand", b"overhand", "reason", b"reason", "start_time_ns", b"start_time_ns"]  # noqa: Y015
     def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
     def WhichOneof(self, oneof_group: _Never) -> None: ...
 
 Global___StepResult: _TypeAlias = StepResult  # noqa: Y015
+
+@_typing.final
+class GuardChoice(_message.Message):
+    """The guarded policy's choice for one step: before the step ran it drew `candidates`
+    variations of the attempted primitive's trajectory and ran the one the model gave the
+    highest probability of accomplishing that primitive.
+    """
+
+    DESCRIPTOR: _descriptor.Descriptor
+
+    CHOSEN_FIELD_NUMBER: _builtins.int
+    PREDICTED_FIELD_NUMBER: _builtins.int
+    PROBABILITY_FIELD_NUMBER: _builtins.int
+    CANDIDATE_PROBABILITIES_FIELD_NUMBER: _builtins.int
+    chosen: _builtins.int
+    """Which candidate ran: 0 is the one an unguarded robot runs, 1 .. K-1 the others."""
+    predicted: _builtins.str
+    """The model's predicted label for the candidate that ran ("failure" or a primitive)."""
+    probability: _builtins.float
+    """The model's calibrated probability that the candidate that ran accomplishes the
+    attempted primitive.
+    """
+    @_builtins.property
+    def candidate_probabilities(self) -> _containers.RepeatedScalarFieldContainer[_builtins.float]:
+        """That probability for each candidate drawn, in candidate order; NaN for a candidate
+        the planner could not plan.
+        """
+
+    def __init__(
+        self,
+        *,
+        chosen: _builtins.int = ...,
+        predicted: _builtins.str = ...,
+        probability: _builtins.float = ...,
+        candidate_probabilities: _abc.Iterable[_builtins.float] | None = ...,
+    ) -> None: ...
+    _HasFieldArgType: _TypeAlias = _Never  # noqa: Y015
+    def HasField(self, field_name: _HasFieldArgType) -> _builtins.bool: ...
+    _ClearFieldArgType: _TypeAlias = _typing.Literal["candidate_probabilities", b"candidate_probabilities", "chosen", b"chosen", "predicted", b"predicted", "probability", b"probability"]  # noqa: Y015
+    def ClearField(self, field_name: _ClearFieldArgType) -> None: ...
+    def WhichOneof(self, oneof_group: _Never) -> None: ...
+
+Global___GuardChoice: _TypeAlias = GuardChoice  # noqa: Y015
