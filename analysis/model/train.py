@@ -119,7 +119,24 @@ def _training_record(db_path: Path, data: dataset.Dataset, kind: str) -> dict[st
         "class_counts": data.class_counts(),
         "dataset_content_hash": data.content_hash,
         "training_set_hash": training_set_hash(data, kind),
+        "base_seeds": _base_seeds(db_path, data),
     }
+
+
+def _base_seeds(db_path: Path, data: dataset.Dataset) -> list[int]:
+    """The base seeds of the training episodes: `guard-study` refuses to test a model on
+    episodes of a base seed it was trained on."""
+    con = dataset.connect_read_only(db_path)
+    try:
+        ids = sorted(set(data.episode_ids.tolist()))
+        rows = con.execute(
+            "SELECT DISTINCT base_seed FROM episodes WHERE list_contains(?, episode_id) "
+            "ORDER BY base_seed",
+            [ids],
+        ).fetchall()
+    finally:
+        con.close()
+    return [int(b) for (b,) in rows]
 
 
 def train(
