@@ -53,6 +53,26 @@ study *ARGS:
     {{py}} -m knotlog features --db logs/study/index.duckdb --kind tsc,vfh,traj "${workers[@]}" "${ray[@]}"
     {{py}} -m knotlog evaluate --db logs/study/index.duckdb --features tsc,vfh,traj --protocol nested --out logs/study/report "${workers[@]}" "${ray[@]}"
 
+# The closed loop (docs/guard.md): the TSC, VFH and trajectory-only models trained on
+# logs/study (base seed 1; 1,500 steps are recorded first when it has no index), then
+# `knotlog guard-study` on EPISODES episodes of base seed 2, unguarded and guarded by each
+# model with K = 1, 2, 4, 8, into logs/guard-study (about 20 minutes per run of 200
+# episodes on 2 cores: ten runs). Run again, it records only what it lacks.
+guard-study EPISODES="200":
+    #!/usr/bin/env bash
+    set -euo pipefail
+    if [ ! -e logs/study/index.duckdb ]; then
+        {{py}} -m knotlog record --out logs/study --steps 1500 --seed 1 --resume --workers 2
+        {{py}} -m knotlog index logs/study
+    fi
+    {{py}} -m knotlog features --db logs/study/index.duckdb --kind tsc,vfh,traj --workers 2
+    for kind in tsc vfh traj; do
+        {{py}} -m knotlog train --db logs/study/index.duckdb --features "$kind" --progress never
+    done
+    {{py}} -m knotlog guard-study --seed 2 --episodes {{EPISODES}} --workers 2 \
+        --model logs/study/model-tsc.knotlog-model --model logs/study/model-vfh.knotlog-model \
+        --model logs/study/model-traj.knotlog-model --out logs/guard-study
+
 # Fast test suite (< 15 minutes).
 test *ARGS:
     {{py}} -m pytest -q {{ARGS}}

@@ -55,7 +55,9 @@ def add_study_arguments(parser: argparse.ArgumentParser) -> None:
         help="a `knotlog train` model file, trained on other base seeds than --seed; "
         "repeat for each feature kind to compare",
     )
-    add_episode_arguments(parser)
+    add_episode_arguments(
+        parser, episodes_help="the episodes of --seed every run holds (default: 200)"
+    )
     parser.add_argument(
         "--candidates",
         type=candidate_list,

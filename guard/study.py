@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
@@ -84,8 +85,6 @@ def _session(args: argparse.Namespace) -> Iterator[RaySession | None]:
 
 
 def run_study(args: argparse.Namespace) -> int:
-    if args.steps is not None:
-        raise KnotlogError("guard-study runs whole episodes: give --episodes N, not --steps")
     episodes = args.episodes or DEFAULT_EPISODES
     candidates = sorted(set(args.candidates))
     settings = episode_settings(args)
@@ -129,7 +128,9 @@ def run_study(args: argparse.Namespace) -> int:
     write_text(out / "report.md", study_report.markdown(study, rows))
     for r in rows:
         ratio = r.against_k1
-        against = f", x{ratio.estimate:.2f} of K=1" if ratio is not None else ""
+        against = ""
+        if ratio is not None and math.isfinite(ratio.estimate):
+            against = f", x{ratio.estimate:.2f} of K=1 [{ratio.low:.2f}, {ratio.high:.2f}]"
         print(
             f"{r.kind:<6} K={r.candidates:<2} knots/episode {r.knots_per_episode.estimate:.3f} "
             f"[{r.knots_per_episode.low:.3f}, {r.knots_per_episode.high:.3f}]{against}",

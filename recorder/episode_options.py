@@ -11,17 +11,25 @@ from knotlog.recorder.settings import EpisodeSettings
 DEFAULT_STEPS = 300
 
 
-def add_episode_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options that choose episodes and their settings (`simulate`, `record`)."""
+def add_episode_arguments(
+    parser: argparse.ArgumentParser, *, episodes_help: str | None = None
+) -> None:
+    """The options that choose episodes and their settings (`simulate`, `record`); with
+    `episodes_help`, only `--episodes` chooses how many (`guard-study`)."""
     default = EpisodeSettings()
-    amount = parser.add_mutually_exclusive_group()
-    amount.add_argument(
-        "--steps",
-        type=positive_int,
-        metavar="N",
-        help=f"run whole episodes until at least N steps (default: {DEFAULT_STEPS})",
-    )
-    amount.add_argument("--episodes", type=positive_int, metavar="N", help="run exactly N episodes")
+    if episodes_help is not None:
+        parser.add_argument("--episodes", type=positive_int, metavar="N", help=episodes_help)
+    else:
+        amount = parser.add_mutually_exclusive_group()
+        amount.add_argument(
+            "--steps",
+            type=positive_int,
+            metavar="N",
+            help=f"run whole episodes until at least N steps (default: {DEFAULT_STEPS})",
+        )
+        amount.add_argument(
+            "--episodes", type=positive_int, metavar="N", help="run exactly N episodes"
+        )
     parser.add_argument(
         "--seed", type=non_negative_int, default=0, metavar="S", help="base seed (default: 0)"
     )

@@ -33,7 +33,7 @@ def parser_names(parser: argparse.ArgumentParser) -> set[str]:
 def sections() -> dict[str, str]:
     """Command name -> the text of its `## knotlog <name>` section of docs/cli.md."""
     text = (REPO / "docs" / "cli.md").read_text()
-    parts = re.split(r"^## `knotlog (\w+)`$", text, flags=re.M)
+    parts = re.split(r"^## `knotlog ([\w-]+)`$", text, flags=re.M)
     return {
         name: body.split("\n## ")[0] for name, body in zip(parts[1::2], parts[2::2], strict=True)
     }
@@ -70,7 +70,7 @@ def test_the_cli_pages_usage_lines_name_every_option() -> None:
 
 def test_the_readme_lists_every_command_once() -> None:
     readme = (REPO / "README.md").read_text()
-    listed = re.findall(r"^\| `knotlog (\w+)", readme, flags=re.M)
+    listed = re.findall(r"^\| `knotlog ([\w-]+)", readme, flags=re.M)
     assert listed == list(commands())
 
 
