@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections import defaultdict
 from dataclasses import dataclass
@@ -222,18 +223,38 @@ def describe(log: EpisodeFile) -> list[str]:
         f"{statistics.messages:,} messages",
         f"  steps     {len(results)} ({failures} failed), knot tied: {knot}{ended}",
     ]
-    rows: list[tuple[str, ...]] = [("step", "attempted", "label", "reason", "crossings", "time")]
+    guarded = "guard" in meta
+    if guarded:
+        lines.append(f"  guard     {_guard(meta['guard'])}")
+    header = ("step", "attempted", "label", "reason", "crossings", "time")
+    rows: list[tuple[str, ...]] = [(*header, "guard: ran, p") if guarded else header]
     for r in results:
         crossings = f"{r.crossings_before or '-'} -> {r.crossings_after or '-'}"
         span = f"{_seconds(r.start_time_ns)} - {_seconds(r.end_time_ns)}"
         texts = (r.attempted, r.label, r.reason, crossings)  # the file's words: escaped
-        rows.append((str(r.index), *map(printable, texts), span))
+        row = (str(r.index), *map(printable, texts), span)
+        if guarded:
+            choice = f"{r.guard.chosen}, {r.guard.probability:.3f}" if r.HasField("guard") else "-"
+            row = (*row, choice)
+        rows.append(row)
     lines += aligned(rows, indent=4, right=(0,))
     lines.append("  topics")
     rows = [("topic", "schema", "messages", "rate", "while active")]
     rows += [_topic_row(t, duration_ns) for t in topic_summaries(log)]
     lines += aligned(rows, indent=4, right=(2, 3, 4))
     return lines
+
+
+def _guard(text: str) -> str:
+    """The `guard` metadata in a few words: the model's kind and hash, K, the threshold."""
+    try:
+        guard = json.loads(text)
+        threshold = guard["threshold"]
+        kind, sha256 = (printable(str(guard[k])) for k in ("model_kind", "model_sha256"))
+        line = f"{kind} model {sha256[:16]}, K = {int(guard['candidates'])}"
+    except (ValueError, KeyError, TypeError):
+        return printable(text)
+    return line + (f", gives up below {float(threshold):g}" if threshold is not None else "")
 
 
 def _topic_row(t: TopicSummary, duration_ns: int) -> tuple[str, ...]:
