@@ -174,6 +174,23 @@ def test_workers_size_the_local_ray_instance_that_records_the_same_files(
     assert_same_files(out, recorded_by_one_worker, 2)
 
 
+def test_a_guarded_recording_on_ray_is_that_of_one_local_worker(tmp_path: Path) -> None:
+    """`--guard` on a local Ray instance: the model's bytes travel with each task, and the
+    files are those `--workers 1` records with the same model."""
+    from guard_support import save_model, synthetic_model
+
+    model = save_model(synthetic_model("traj"), tmp_path / "traj.knotlog-model")
+    guard = ("--guard", str(model), "--candidates", "3", "--episodes", "2", *SIX_EPISODES[2:])
+    local, on_ray = tmp_path / "local", tmp_path / "ray"
+    done = run_knotlog("record", "--workers", "1", "--out", str(local), *guard)
+    assert done.returncode == 0, done.stderr
+    with LoopbackNamespace() as namespace:
+        done = namespace.knotlog("record", "--ray", "--workers", "2", "--out", str(on_ray),
+                                 *guard)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert_same_files(on_ray, local, 2)
+
+
 def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
