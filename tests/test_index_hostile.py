@@ -15,7 +15,7 @@ from mcap_layout import without_crcs
 
 from knotlog.analysis.index.scan import FileIdentity, scan
 from knotlog.schemas import topics
-from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
+from knotlog.schemas.generated.knotlog.step_result_pb2 import GuardChoice, StepResult
 from knotlog.schemas.mcapio.damage import DamagedFileError
 from knotlog.schemas.mcapio.spans import indexed, walk
 
@@ -134,6 +134,14 @@ def test_a_message_record_shorter_than_a_message_header_is_damage() -> None:
         (
             Message(
                 topics.STEP_RESULT.name, 1, StepResult(end_time_ns=2**64 - 1).SerializeToString()
+            ),
+            None,
+        ),
+        (
+            Message(
+                topics.STEP_RESULT.name,
+                1,
+                StepResult(guard=GuardChoice(chosen=2**32 - 1)).SerializeToString(),
             ),
             None,
         ),

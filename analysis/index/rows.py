@@ -121,9 +121,23 @@ def steps(
             r.start_time_ns,
             r.end_time_ns,
             n,
+            *_guard(r),
         )
         for r, n in zip(results, points, strict=True)
     ]
+
+
+_UNGUARDED = (None,) * 5
+
+
+def _guard(result: StepResult) -> tuple[object, ...]:
+    """The step's guard columns: the candidate that ran, the model's label and probability
+    for it, the number of candidates and their probabilities (NaN: one not planned)."""
+    if not result.HasField("guard"):
+        return _UNGUARDED
+    g = result.guard
+    candidates = list(g.candidate_probabilities)
+    return (g.chosen, g.predicted, g.probability, len(candidates), candidates)
 
 
 def clouds(results: Sequence[StepResult], episode_id: int, scene: Column) -> pa.Table:

@@ -8,6 +8,7 @@ cut short gives the rows of its complete chunks, marked `recovered`.
 
 from __future__ import annotations
 
+import json
 from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -74,6 +75,7 @@ def _parts(
             _in_range("a step result's index", r.index, bits=32)
             _in_range("a step result's start_time_ns", r.start_time_ns, bits=64)
             _in_range("a step result's end_time_ns", r.end_time_ns, bits=64)
+            _in_range("a step result's guard.chosen", r.guard.chosen, bits=32)
         infos = episode_infos(column)
         scene = column(topics.SCENE_POINTS)
         scene_sizes = [cloud_size(p) for p in scene.views()]
@@ -116,6 +118,7 @@ def _parts(
         "episode_settings": meta.get("episode_settings"),
         "camera_intrinsics": meta.get("camera_intrinsics"),
         "camera_pose": meta.get("camera_pose"),
+        **_guard(meta.get("guard")),
     }
     channel_rows = [
         (episode_id, c.topic, c.schema_name, c.schema_encoding, c.message_encoding, counts[c.id])
@@ -132,6 +135,42 @@ def _parts(
         cloud_rows,
         recorded_steps=infos[-1].steps if infos else None,
     )
+
+
+def _guard(text: str | None) -> dict[str, object]:
+    """The episodes row's guard columns, from the `guard` metadata key's JSON: NULL each
+    where it is absent or not what it should be (the key only describes the recording, so
+    an odd one does not make the file damaged)."""
+    try:
+        guard = json.loads(text) if text is not None else {}
+    except (ValueError, RecursionError):  # not JSON, or nested too deep to parse
+        guard = {}
+    get = guard.get if isinstance(guard, dict) else {}.get
+    return {
+        "guard_model_sha256": _text(get("model_sha256")),
+        "guard_kind": _text(get("model_kind")),
+        "guard_candidates": _json_int(get("candidates"), bits=32),
+        "guard_threshold": _json_float(get("threshold")),
+    }
+
+
+def _text(value: object) -> str | None:
+    return value if isinstance(value, str) else None
+
+
+def _json_int(value: object, *, bits: int) -> int | None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        return None
+    return value if -(2 ** (bits - 1)) <= value < 2 ** (bits - 1) else None
+
+
+def _json_float(value: object) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond any double
+        return None
 
 
 def _int(meta: Mapping[str, str], key: str, *, bits: int) -> int | None:

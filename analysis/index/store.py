@@ -79,6 +79,17 @@ def _create_tables(con: duckdb.DuckDBPyConnection) -> None:
         con.execute("INSERT INTO index_info VALUES ('format', ?)", [tables.INDEX_FORMAT])
     for table in tables.ALL_TABLES:
         con.execute(table.ddl())
+    # An index made before a table's added columns gets them here (NULL in its rows).
+    existing: dict[str, set[str]] = {}
+    query = (
+        "SELECT table_name, column_name FROM duckdb_columns() "
+        "WHERE database_name = current_database() AND schema_name = 'main'"
+    )
+    for name, column in con.execute(query).fetchall():
+        existing.setdefault(name, set()).add(column)
+    for table in tables.ALL_TABLES:
+        for statement in table.upgrade(existing[table.name]):
+            con.execute(statement)
     for statement in views.create_statements():
         con.execute(statement)
 

@@ -3,10 +3,15 @@
 Every table but `index_errors` is keyed by `episode_id`, a number the indexer gives each
 episode file (kept when the file is re-indexed). Arrow schemas list the columns in table
 order, so `INSERT INTO t SELECT * FROM arrow_table` needs no column list.
+
+A table's `added` columns came after its first layout: they are its last columns, they
+may be NULL, and an index made before them gets them in place (`upgrade`), its rows NULL
+there, rather than being rebuilt as an index of another `INDEX_FORMAT` is.
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import pyarrow as pa
@@ -18,6 +23,7 @@ class Table:
     about: str  # what a row is, in one line (`knotlog query --help` lists it)
     schema: pa.Schema
     sql_types: tuple[str, ...]  # DuckDB type of each column, in schema order
+    added: int = 0  # the last `added` columns came after the table's first layout
 
     def ddl(self) -> str:
         columns = ", ".join(
@@ -25,13 +31,30 @@ class Table:
         )
         return f"CREATE TABLE IF NOT EXISTS {self.name} ({columns})"
 
+    def upgrade(self, existing: Collection[str]) -> list[str]:
+        """The statements that add the `added` columns a table of `existing` columns lacks,
+        in order, so that its columns end up in schema order."""
+        first = len(self.schema) - self.added
+        added = zip(self.schema.names[first:], self.sql_types[first:], strict=True)
+        return [
+            f"ALTER TABLE {self.name} ADD COLUMN {name} {sql}"
+            for name, sql in added
+            if name not in existing
+        ]
+
     def empty(self) -> pa.Table:
         return self.schema.empty_table()
 
 
-def _table(name: str, about: str, *columns: tuple[str, pa.DataType, str]) -> Table:
-    schema = pa.schema([pa.field(column, kind) for column, kind, _ in columns])
-    return Table(name, about, schema, tuple(sql for _, _, sql in columns))
+def _table(
+    name: str,
+    about: str,
+    *columns: tuple[str, pa.DataType, str],
+    added: tuple[tuple[str, pa.DataType, str], ...] = (),
+) -> Table:
+    every = (*columns, *added)
+    schema = pa.schema([pa.field(column, kind) for column, kind, _ in every])
+    return Table(name, about, schema, tuple(sql for _, _, sql in every), len(added))
 
 
 _ID = ("episode_id", pa.int64(), "BIGINT NOT NULL")
@@ -39,7 +62,8 @@ _STEP = ("step", pa.int32(), "INTEGER NOT NULL")
 
 EPISODES = _table(
     "episodes",
-    "one row per episode file: path, content hash, seed, versions, settings, steps, knot tied",
+    "one row per episode file: path, content hash, seed, versions, settings, steps, knot "
+    "tied, the guard it ran with",
     ("episode_id", pa.int64(), "BIGINT NOT NULL"),
     ("path", pa.string(), "VARCHAR NOT NULL"),
     ("size_bytes", pa.int64(), "BIGINT NOT NULL"),
@@ -63,11 +87,18 @@ EPISODES = _table(
     ("episode_settings", pa.string(), "VARCHAR"),
     ("camera_intrinsics", pa.string(), "VARCHAR"),
     ("camera_pose", pa.string(), "VARCHAR"),
+    added=(  # the `guard` metadata key's (knotlog record --guard); NULL unguarded
+        ("guard_model_sha256", pa.string(), "VARCHAR"),
+        ("guard_kind", pa.string(), "VARCHAR"),
+        ("guard_candidates", pa.int32(), "INTEGER"),
+        ("guard_threshold", pa.float64(), "DOUBLE"),
+    ),
 )
 
 STEPS = _table(
     "steps",
-    "one row per step: attempted primitive, label (failure or the primitive), reason, crossings",
+    "one row per step: attempted primitive, label (failure or the primitive), reason, "
+    "crossings, the guard's choice",
     _ID,
     _STEP,
     ("attempted", pa.string(), "VARCHAR NOT NULL"),
@@ -79,6 +110,13 @@ STEPS = _table(
     ("start_ns", pa.int64(), "BIGINT NOT NULL"),
     ("end_ns", pa.int64(), "BIGINT NOT NULL"),
     ("n_scene_points", pa.int32(), "INTEGER"),
+    added=(  # the step result's GuardChoice; NULL for a step recorded unguarded
+        ("guard_chosen", pa.int32(), "INTEGER"),
+        ("guard_predicted", pa.string(), "VARCHAR"),
+        ("guard_probability", pa.float64(), "DOUBLE"),
+        ("guard_candidates", pa.int32(), "INTEGER"),
+        ("guard_candidate_probabilities", pa.list_(pa.float64()), "DOUBLE[]"),
+    ),
 )
 
 TRAJECTORIES = _table(
