@@ -110,6 +110,7 @@ bench:
     {{py}} -m bench.evaluate
     {{py}} -m bench.evaluate_scaling
     {{py}} -m bench.review
+    {{py}} -m bench.guard
     {{py}} -m bench.page
 
 # Regenerate schemas/generated/ from schemas/knotlog/*.proto (protoc from grpcio-tools).

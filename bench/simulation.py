@@ -17,7 +17,7 @@ import functools
 import importlib
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import ParamSpec, TypeVar
 
 from rich.console import Console
@@ -57,8 +57,8 @@ POLICY_TARGET = 0.05  # perception and the policy's memory and planning, of a st
 class Timers:
     """Exclusive wall seconds per bucket, and the simulated time `World.step` advanced."""
 
-    def __init__(self) -> None:
-        self.seconds = dict.fromkeys(BUCKETS, 0.0)
+    def __init__(self, buckets: Iterable[str] = BUCKETS) -> None:
+        self.seconds = dict.fromkeys(buckets, 0.0)
         self.simulated_ns = 0
         self.ticks = 0  # stepped by physics
         self.coasted_ticks = 0  # advanced without physics (see recorder.executor)

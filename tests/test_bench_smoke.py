@@ -46,6 +46,7 @@ def tiny_arguments(module: str, recording: Path, scratch: Path) -> list[str]:
         "bench.evaluate_scaling": ["--sizes", "30,40", "--libsvm-folds", "1"]
         + ["--liblinear-folds", "1", *results],
         "bench.review": ["--source", str(recording / "episode-0.mcap"), "--repeats", "1"] + results,
+        "bench.guard": ["--episodes", "1", "--max-steps", "1", "--candidates", "8", *results],
         "bench.page": [*results, "--page", str(scratch / "performance.md")],
     }[module]
 
@@ -63,6 +64,7 @@ KEY_FIGURES = {
     "bench.evaluate": ("large dataset: full protocol, estimated", False),
     "bench.evaluate_scaling": ("synthetic, liblinear: growth exponent, 30 to 40 steps", True),
     "bench.review": ("knotlog review FILE --save OUT", True),
+    "bench.guard": ("tsc, K=8: guard / simulation time per step", True),
 }
 
 # What each benchmark prints when it has run to its end (then each but bench.page says
@@ -77,6 +79,7 @@ LAST_WORDS = {
     "bench.evaluate": "full protocol",
     "bench.evaluate_scaling": "growth exponent",
     "bench.review": "knotlog review FILE --save OUT",
+    "bench.guard": "results: ",
     "bench.page": "wrote ",
 }
 
