@@ -138,13 +138,15 @@ def measure(model: Path, k: int, *, episodes: int, max_steps: int | None) -> Mea
 def rows_of(label: str, model: str, by_k: dict[int, Measured]) -> list[results.Row]:
     """Per K the seconds a step and the overhead; per candidate what the guard's work costs."""
     out = []
-    for k, m in by_k.items():
+    for n, (k, m) in enumerate(by_k.items()):
         s = m.timers.seconds
-        steps = max(m.steps, 1)
+        ms = {b: s[b] / max(m.steps, 1) * 1e3 for b in s}
         what = (
-            f"{model}; {m.steps} steps; guard {m.guard_s() / steps * 1e3:.0f} ms, simulation "
-            f"{s[SIMULATION] / steps:.2f} s a step; load {m.load:.1f} at the start"
+            f"{m.steps} steps; a step: simulation {ms[SIMULATION] / 1e3:.2f} s, guard "
+            f"{m.guard_s() / max(m.steps, 1) * 1e3:.0f} ms (drawing {ms[DRAWING]:.0f}, "
+            f"features {ms[FEATURES]:.0f}, SVM {ms[SVM]:.0f} ms); load {m.load:.1f} at the start"
         )
+        what = f"{model}; {what}" if n == 0 else what
         quantity = f"{label}, K={k}: guard / simulation time per step"
         share = m.guard_s() / s[SIMULATION] if s[SIMULATION] > 0 else 0.0
         out.append(
