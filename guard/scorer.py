@@ -6,6 +6,11 @@ transformer cannot reproduce), from the scene cloud and the candidate's commande
 trajectories (`knotlog.guard.plan_samples`). The verdict is the one `knotlog predict`
 gives: LIBSVM's one-vs-one vote for the label, and the Platt-calibrated, pairwise-coupled
 probability for the attempted primitive (`knotlog.analysis.model.ovo`).
+
+BLAS runs on one thread while the scorer works: a few candidates' features against the
+weights is a small product that threads only slow down (measured, bench/guard.py), two
+recording workers would each start a thread per core, and a verdict must not depend on
+how many threads the machine's BLAS happens to use.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import ThreadpoolController
 
 from knotlog.analysis.model import ovo
 from knotlog.analysis.model.episode import transformer
@@ -32,6 +38,7 @@ class ModelScorer:
         self.estimator = transformer(model)
         self.sampler = sampler or PlanSampler()
         self.class_index = {name: i for i, name in enumerate(model.classes)}
+        self.threads = ThreadpoolController()
 
     def features(
         self, points_in_world: NDArray[np.float32], plans: Sequence[StepPlan]
@@ -47,11 +54,11 @@ class ModelScorer:
         plans: Sequence[StepPlan],
     ) -> list[Verdict]:
         model = self.model
-        values = ovo.decisions(
-            self.features(points_in_world, plans), model.coef, model.intercept, scale=model.scale
-        )
-        winners = ovo.winners(values, len(model.classes))
-        probabilities = ovo.probabilities(values, model.platt)[:, self.class_index[primitive]]
+        with self.threads.limit(limits=1, user_api="blas"):
+            X = self.features(points_in_world, plans)
+            values = ovo.decisions(X, model.coef, model.intercept, scale=model.scale)
+            winners = ovo.winners(values, len(model.classes))
+            probabilities = ovo.probabilities(values, model.platt)[:, self.class_index[primitive]]
         return [
             Verdict(model.classes[int(w)], float(p))
             for w, p in zip(winners, probabilities, strict=True)
