@@ -19,7 +19,7 @@ from knotlog.core.errors import KnotlogError
 if TYPE_CHECKING:
     from knotlog.recorder.guard import GuardSpec
 
-MAX_CANDIDATES = 64  # K; at 8 the guard costs a few per cent of a step (docs/guard.md)
+MAX_CANDIDATES = 64  # K; the guard's cost grows with K: docs/performance.md (bench/guard.py)
 
 
 @dataclass(frozen=True)
