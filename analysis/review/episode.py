@@ -1,5 +1,6 @@
 """One episode file read into columns for review: the rope's link centres over time, each
-gripper's pose and jaws over time, each step's scene cloud and result.
+gripper's pose and jaws over time, each step's scene cloud and result (with, in a guarded
+file, the guard's choice), and the guard the file was recorded with.
 
 Files are read as the index reads them (`knotlog.schemas.episode_file`): a complete file
 through its summary, with every CRC checked; a file cut short record by record up to its
@@ -62,6 +63,7 @@ class Episode:
     clouds: dict[int, tuple[int, NDArray[np.float32]]]  # step index -> (time ns, points)
     camera: dict[str, object] = field(default_factory=dict)  # metadata: pose, intrinsics
     loss: str | None = None  # what a damaged file lost, one line; None when complete
+    guard: str | None = None  # the `guard` metadata (JSON) of a guarded file; None unguarded
 
 
 def load(path: Path) -> Episode:
@@ -120,6 +122,7 @@ def _episode(path: Path, file: EpisodeFile) -> Episode:
         clouds=clouds,
         camera=camera,
         loss=loss,
+        guard=meta.get("guard") or None,
     )
 
 

@@ -10,9 +10,10 @@ step): `world/rope/links` (Points3D), `world/rope/centreline` (LineStrips3D),
 (Transform3D) with `world/grippers/<g>/jaws` (Boxes3D: palm and fingers, green open, red
 closed), `world/trajectories/<g>` (LineStrips3D of the step's path, thick where closed) and
 `log` (TextLog, one entry per step); `/step` (TextDocument) is the current step's card.
-The scene cloud is coloured by height (`palette`). The per-step strip and the confidence
-plot are `/verdicts/...` and `/confidence/...` (`verdicts`), outside the root, so a
-replayed step's points stay when its root is cleared.
+The scene cloud is coloured by height (`palette`). The per-step strip, the confidence
+plot and, in a guarded episode, the guard's plot are `/verdicts/...`, `/confidence/...`
+and `/guard/...` (`verdicts`), outside the root, so a replayed step's points stay when its
+root is cleared.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ import numpy as np
 import rerun as rr
 from numpy.typing import NDArray
 
-from knotlog.analysis.review import grippers, palette, texts, verdicts
+from knotlog.analysis.review import grippers, guarded, palette, texts, verdicts
 from knotlog.analysis.review.columns import Sender, within
 from knotlog.analysis.review.episode import Episode
 from knotlog.schemas.episode_columns import GRIPPERS
@@ -87,8 +88,12 @@ def _log(
     lines = [texts.line(key, s, texts.lookup(predictions, key, s.index)) for s in steps]
     levels = [texts.level(s, texts.lookup(predictions, key, s.index)) for s in steps]
     send(f"{place.root}/log", starts, first, rr.TextLog.columns(text=lines, level=levels))
+    guard_model = guarded.describe(episode.guard)
     cards = [
-        texts.card(key, episode.seed, s, texts.lookup(predictions, key, s.index)) for s in steps
+        texts.card(
+            key, episode.seed, s, texts.lookup(predictions, key, s.index), guard_model=guard_model
+        )
+        for s in steps
     ]
     send(
         CARD_PATH,

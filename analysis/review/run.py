@@ -14,6 +14,7 @@ import rerun as rr
 from knotlog.analysis import readonly_sql
 from knotlog.analysis.review import (
     episode,
+    guarded,
     output,
     predictions,
     recording,
@@ -99,13 +100,17 @@ def _run_episode(args: argparse.Namespace, waiting: Status) -> int:
             target,
             name=printable(f"episode {ep.seed} ({path.name})"),
             rec_id=output.recording_id("episode", ep.content_hash),
-            blueprint=default_blueprint(),
+            blueprint=default_blueprint(guarded=_guarded(ep.steps)),
         )
         with serving.stopped_on_error(served):
             recording.log_episode(rec, ep, key=key, predictions=shown)
             _deliver(rec, target)
     labels = {(key, s.index): s.label for s in ep.steps}
-    summary = f"{_count(len(ep.steps), 'step')} of episode {ep.seed}" + _verdicts(shown, labels)
+    summary = (
+        f"{_count(len(ep.steps), 'step')} of episode {ep.seed}"
+        + _verdicts(shown, labels)
+        + guarded.summary(ep.steps)
+    )
     return _finish(rec, sink, served, summary, waiting)
 
 
@@ -151,7 +156,9 @@ def _run_where(args: argparse.Namespace, waiting: Status) -> int:
             target,
             name=printable(f"steps where {args.where}"),
             rec_id=output.recording_id("steps", args.where, *parts),
-            blueprint=default_blueprint(playlist=True),
+            blueprint=default_blueprint(
+                playlist=True, guarded=_guarded([s.step for s in playlist])
+            ),
         )
         at_ns = 0
         with serving.stopped_on_error(served):
@@ -170,7 +177,9 @@ def _run_where(args: argparse.Namespace, waiting: Status) -> int:
     labels = {(s.key, s.step.index): s.step.label for s in playlist}
     summary = (
         f"{_count(len(playlist), 'step')} of {_count(len({s.key for s in playlist}), 'episode')} "
-        f"where {args.where}" + _verdicts(shown, labels, source)
+        f"where {args.where}"
+        + _verdicts(shown, labels, source)
+        + guarded.summary(s.step for s in playlist)
     )
     return _finish(rec, sink, served, summary, waiting)
 
@@ -216,6 +225,10 @@ def _playlist(
     if not playlist:
         raise KnotlogError(f"none of the {len(chosen)} selected steps could be read")
     return playlist
+
+
+def _guarded(steps: Sequence[StepResult]) -> bool:
+    return any(guarded.of(s) is not None for s in steps)
 
 
 def _count(n: int, noun: str) -> str:

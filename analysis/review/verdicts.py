@@ -1,10 +1,13 @@
-"""The per-step strip and the confidence plot of a review, both on the recording's
-timelines: at each step's start, a point in three rows (top to bottom: the attempted
-primitive, the true label, the prediction) coloured by what it says, and the prediction's
-confidence, coloured right or wrong against the true label.
+"""The per-step strip, the confidence plot and the guard's plot of a review, all on the
+recording's timelines: at each step's start, a point in three rows (top to bottom: the
+attempted primitive, the true label, the prediction) coloured by what it says, the
+prediction's confidence, coloured right or wrong against the true label, and in a guarded
+episode the guard's p(success) of the plan it chose, coloured by whether the step then
+succeeded.
 
 Each colour is an entity of its own (`/verdicts/attempted/<primitive>`,
-`/verdicts/label/failure`, `/verdicts/prediction/right`, `/confidence/wrong`, ...) whose
+`/verdicts/label/failure`, `/verdicts/prediction/right`, `/confidence/wrong`,
+`/guard/failed`, ...) whose
 colour, marker and legend name are static (`log_styles`, once per recording); a step adds
 one scalar row to the entities it falls in.
 """
@@ -18,12 +21,12 @@ from typing import Literal
 import numpy as np
 import rerun as rr
 
-from knotlog.analysis.review import palette, texts
+from knotlog.analysis.review import guarded, palette, texts
 from knotlog.analysis.review.columns import Sender
 from knotlog.schemas.generated.knotlog.step_result_pb2 import StepResult
 from knotlog.schemas.labels import LABEL_FAILURE
 
-STRIP_PATH, CONFIDENCE_PATH = "/verdicts", "/confidence"
+STRIP_PATH, CONFIDENCE_PATH, GUARD_PATH = "/verdicts", "/confidence", "/guard"
 ATTEMPTED_ROW, LABEL_ROW, PREDICTION_ROW = 2.0, 1.0, 0.0  # the strip's rows, as y values
 STRIP_MARKER_SIZE, CONFIDENCE_MARKER_SIZE = 6.0, 4.0
 Marker = Literal["square", "circle", "cross"]
@@ -70,6 +73,16 @@ def _prediction(step: StepResult, prediction: texts.Prediction) -> tuple[Style, 
     )
 
 
+def _guard(step: StepResult) -> Style:
+    """The guard's probability in its plot: grey circle where the step then succeeded,
+    purple cross where it failed (the strip's label colours)."""
+    name = f"guard's {guarded.PROBABILITY_NAME}, step"
+    if guarded.succeeded(step):
+        path = f"{GUARD_PATH}/succeeded"
+        return Style(path, f"{name} succeeded", palette.SUCCESS, "circle", CONFIDENCE_MARKER_SIZE)
+    return Style(f"{GUARD_PATH}/failed", f"{name} failed", palette.FAILURE, "cross", 5.0)
+
+
 def _points(
     steps: Sequence[StepResult], key: int, predictions: texts.Predictions | None
 ) -> Iterable[tuple[Style, int, float]]:
@@ -82,6 +95,9 @@ def _points(
             strip, plot = _prediction(step, prediction)
             yield strip, k, PREDICTION_ROW
             yield plot, k, prediction.confidence
+        guard = guarded.of(step)
+        if guard is not None and guarded.plotted(guard):
+            yield _guard(step), k, guard.probability
 
 
 def log_styles(
