@@ -30,6 +30,7 @@ class LoggedStep:
     result: StepResult  # as logged, with its guard choice when there was one
     points_in_world: NDArray[np.float32]
     plan: StepPlan
+    variation: dict[str, float]  # what the plan was drawn with (VARIATIONS: name -> value)
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,20 @@ class LoggedEpisode:
     knot_tied: bool
     metadata: dict[str, str]
     steps: list[LoggedStep]
+
+
+# The variation's parts as the study compares them: offsets as lengths in the table plane.
+VARIATIONS = ("grasp_offset_m", "target_offset_m", "height_scale", "speed_scale")
+
+
+def variation(message: StepPlanMessage) -> dict[str, float]:
+    v = message.variation
+    return {
+        "grasp_offset_m": float(np.hypot(v.grasp_offset_x_m, v.grasp_offset_y_m)),
+        "target_offset_m": float(np.hypot(v.target_offset_x_m, v.target_offset_y_m)),
+        "height_scale": v.height_scale,
+        "speed_scale": v.speed_scale,
+    }
 
 
 def step_plan(message: StepPlanMessage) -> StepPlan:
@@ -76,9 +91,8 @@ def read_episode(path: Path) -> LoggedEpisode:
     steps = []
     for result in results:
         plan = plan_of[result.index]
-        steps.append(
-            LoggedStep(result, cloud_points(clouds[result.start_time_ns]), step_plan(plan))
-        )
+        points = cloud_points(clouds[result.start_time_ns])
+        steps.append(LoggedStep(result, points, step_plan(plan), variation(plan)))
     return LoggedEpisode(
         path, int(info.seed), info.end_reason, info.end_reason == "knot_tied", metadata, steps
     )

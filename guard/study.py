@@ -29,6 +29,7 @@ from knotlog.guard.study_results import (
     compare_to_k1,
     load_run,
     logged_verdicts,
+    picked,
     row,
     scored_verdicts,
 )
@@ -172,6 +173,7 @@ def _rows(
                 timing=timed,
             )
             r.timing_note = "the guarded run's wall time per step" if timed.steps else "not timed"
+            r.picked = picked(episodes_of_run, base)
             rows.append(r)
     compare_to_k1(rows)
     return rows

@@ -84,6 +84,7 @@ def markdown(study: dict[str, Any], rows: Sequence[Row]) -> str:
         )
     lines += ["", f"![knots against K, and the reliability of the guard's pick]({FIGURE})", ""]
     lines += _failures(rows)
+    lines += _picked(rows)
     lines += _scene(rows)
     return "\n".join(lines) + "\n"
 
@@ -107,6 +108,40 @@ def _failures(rows: Sequence[Row]) -> list[str]:
         lines.append(
             f"| {feature_kinds.title(r.kind)} | {r.candidates} | " + " | ".join(cells) + " |"
         )
+    return [*lines, ""]
+
+
+def _picked(rows: Sequence[Row]) -> list[str]:
+    """What the guard moved the variation to, per primitive, against what the variation does
+    to the primitive (from the unguarded steps)."""
+    guarded = [r for r in rows if r.picked]
+    if not guarded:
+        return []
+    lines = [
+        "## What the guard picked",
+        "",
+        "Per primitive and part of the variation: its mean in the plans the guard ran, "
+        "against the unguarded robot's (→), and in brackets what it does to the primitive: "
+        "the unguarded success rate of steps above the part's median less that of those "
+        "below. A guard that sees what a part does moves it the way of a positive bracket "
+        "(up) or a negative one (down); offsets in millimetres.",
+        "",
+        "| model | K | primitive | grasp offset | target offset | height scale | speed scale |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in guarded:
+        for primitive, parts in r.picked.items():
+            cells = []
+            for name, part in parts.items():
+                scale = 1000.0 if name.endswith("_m") else 1.0
+                digits = 1 if scale > 1 else 3
+                cells.append(
+                    f"{part['mean_unguarded'] * scale:.{digits}f} → "
+                    f"{part['mean_ran'] * scale:.{digits}f} "
+                    f"({part['success_above_median_less_below']:+.2f})"
+                )
+            title = feature_kinds.title(r.kind)
+            lines.append(f"| {title} | {r.candidates} | {primitive} | " + " | ".join(cells) + " |")
     return [*lines, ""]
 
 

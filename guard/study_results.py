@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from knotlog.guard.logged_steps import LoggedEpisode, read_episode
+from knotlog.guard.logged_steps import VARIATIONS, LoggedEpisode, read_episode
 from knotlog.guard.scorer import ModelScorer
 from knotlog.guard.study_runs import StudyRun, Timing, read_timing
 from knotlog.guard.study_stats import (
@@ -60,6 +60,7 @@ class Row:
     steps_per_knot: float = math.nan
     give_ups: int = 0
     failures: dict[str, dict[str, float]] = field(default_factory=dict)
+    picked: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     s_per_step: float | None = None
     timing_note: str = ""
     reliability: Reliability | None = None
@@ -86,6 +87,7 @@ class Row:
             "steps_per_knot": self.steps_per_knot,
             "give_ups": self.give_ups,
             "failures_per_attempted_primitive": self.failures,
+            "variation_of_the_plans_run": self.picked,
             "wall_s_per_step": self.s_per_step,
             "wall_time": self.timing_note,
             "reliability": self.reliability.as_dict() if self.reliability else None,
@@ -139,6 +141,36 @@ def scored_verdicts(
     zeros = np.zeros(len(p))
     verdicts = StepVerdicts(probability, np.asarray(y), probability, zeros, zeros.astype(bool))
     return verdicts, seconds
+
+
+def picked(
+    episodes: Sequence[LoggedEpisode], unguarded: Sequence[LoggedEpisode]
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Per primitive and part of the variation: its mean in the plans this run ran and in
+    the unguarded robot's, and, among the unguarded steps, the success rate of those above
+    its median less that of those below (what the part does to the primitive): where the
+    guard moves a part against that sign, the model cannot tell what it does."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for primitive in (p.name for p in SEQUENCE):
+        ran = [s for e in episodes for s in e.steps if s.result.attempted == primitive]
+        base = [s for e in unguarded for s in e.steps if s.result.attempted == primitive]
+        if not ran or len(base) < 2:
+            continue
+        ok = np.asarray([s.result.label == primitive for s in base], np.float64)
+        parts = {}
+        for name in VARIATIONS:
+            values = np.asarray([s.variation[name] for s in base])
+            above = values > np.median(values)
+            effect = (
+                ok[above].mean() - ok[~above].mean() if above.any() and (~above).any() else math.nan
+            )
+            parts[name] = {
+                "mean_ran": float(np.mean([s.variation[name] for s in ran])),
+                "mean_unguarded": float(values.mean()),
+                "success_above_median_less_below": float(effect),
+            }
+        out[primitive] = parts
+    return out
 
 
 def failures(episodes: Sequence[LoggedEpisode]) -> dict[str, dict[str, float]]:
