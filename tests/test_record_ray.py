@@ -174,6 +174,7 @@ def test_workers_size_the_local_ray_instance_that_records_the_same_files(
     assert_same_files(out, recorded_by_one_worker, 2)
 
 
+@pytest.mark.slow  # a minute idle; the other Ray tests hold the same path for every episode
 def test_a_guarded_recording_on_ray_is_that_of_one_local_worker(tmp_path: Path) -> None:
     """`--guard` on a local Ray instance: the model's bytes travel with each task, and the
     files are those `--workers 1` records with the same model."""
