@@ -21,9 +21,11 @@ from knotlog.guard.study_results import Row
 def figure(rows: Sequence[Row], path: Path) -> None:
     fig, (knots, calibration) = plt.subplots(1, 2, figsize=(9.6, 4.2))
     kinds = list(dict.fromkeys(r.kind for r in rows))
-    for kind in kinds:
+    for place, kind in enumerate(kinds):
         mine = sorted((r for r in rows if r.kind == kind), key=lambda r: r.candidates)
-        k = np.asarray([r.candidates for r in mine], np.float64)
+        # Each model's points a little apart, so that equal K = 1 intervals do not hide.
+        dodge = 1.0 + 0.04 * (place - (len(kinds) - 1) / 2)
+        k = np.asarray([r.candidates for r in mine], np.float64) * dodge
         y = np.asarray([r.knots_per_episode.estimate for r in mine])
         # The interval always holds the estimate; clipped against rounding below zero.
         low = np.clip(y - np.asarray([r.knots_per_episode.low for r in mine]), 0.0, None)
