@@ -16,12 +16,14 @@ a step goes to the class with most votes, the first in class order on a tie
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.pipeline import Pipeline
 from sklearn.svm._base import _fit_liblinear
 from sklearn.utils.multiclass import _ovr_decision_function
@@ -57,21 +59,25 @@ class LinearOvO(ClassifierMixin, BaseEstimator):  # type: ignore[misc]
             rows = np.flatnonzero((y == self.classes_[i]) | (y == self.classes_[j]))
             # What `LinearSVC(dual=True, ...).fit` runs after validating its input, once
             # per pair here rather than per call: the same solver and numbers (tested).
-            w, b, n_iter = _fit_liblinear(
-                X[rows],
-                (y[rows] == self.classes_[i]).astype(np.int64),  # 1: the pair's first class
-                self.C,
-                True,
-                s.intercept_scaling * self.norm,
-                None,
-                "l2",
-                True,
-                0,
-                s.max_iter,
-                s.tol,
-                s.random_state,
-                loss=s.loss,
-            )
+            # A pair stopped by max_iter is the approximate solution the method states
+            # (docs/evaluation.md), not news on every fit: `train` printed dozens.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                w, b, n_iter = _fit_liblinear(
+                    X[rows],
+                    (y[rows] == self.classes_[i]).astype(np.int64),  # 1: the pair's first class
+                    self.C,
+                    True,
+                    s.intercept_scaling * self.norm,
+                    None,
+                    "l2",
+                    True,
+                    0,
+                    s.max_iter,
+                    s.tol,
+                    s.random_state,
+                    loss=s.loss,
+                )
             coef.append(w[0])  # classes [0, 1]: positive is 1, the pair's first
             intercept.append(float(b[0]))
             passes.append(int(n_iter.max()))
