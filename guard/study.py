@@ -14,7 +14,7 @@ import argparse
 import contextlib
 import math
 from collections.abc import Iterator
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -69,9 +69,9 @@ def _models(paths: list[Path], base_seed: int) -> list[tuple[Path, Any]]:
 
 
 def _guards(models: list[tuple[Path, Any]], candidates: list[int]) -> list[GuardSpec]:
-    return [
-        open_guard(GuardRequest(path, k, None)) for path, _ in models for k in candidates if k > 1
-    ]
+    # Each model file read and checked once; its guards differ only in K.
+    opened = [open_guard(GuardRequest(path, 1, None)) for path, _ in models]
+    return [replace(guard, candidates=k) for guard in opened for k in candidates if k > 1]
 
 
 @contextlib.contextmanager

@@ -19,7 +19,7 @@ import numpy as np
 
 from knotlog.guard.logged_steps import VARIATIONS, LoggedEpisode, read_episode
 from knotlog.guard.scorer import ModelScorer
-from knotlog.guard.study_runs import StudyRun, Timing, read_timing
+from knotlog.guard.study_runs import StudyRun, Timing
 from knotlog.guard.study_stats import (
     Interval,
     Reliability,
@@ -225,7 +225,3 @@ def compare_to_k1(rows: list[Row]) -> None:
             continue
         r.against_k1 = paired_ratio(r.knot_vector, k1.knot_vector)
         r.difference_k1 = paired_difference(r.knot_vector, k1.knot_vector)
-
-
-def timing_of(out: Path, run: StudyRun) -> Timing:
-    return read_timing(out / run.name)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -160,8 +160,7 @@ class GuardedPolicy(ScriptedPolicy):
                 by_index.get(k, math.nan) for k in range(self.guard.candidates)
             ),
         )
-        action = candidates[best].action
-        return Action(action.step, primitive, action.variation, scene, action.plan, choice)
+        return replace(candidates[best].action, guard=choice)
 
 
 def make_policy(seed: int, settings: EpisodeSettings, guard: GuardSpec | None) -> Policy:
